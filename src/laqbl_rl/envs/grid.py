@@ -1,0 +1,334 @@
+"""The 7x7 event grid of the LAQBL paper (Section V.A-V.B), as a batched TorchRL environment.
+
+Only the base MDP lives here: map, moves, labeling function and episode length. The LTL instruction,
+the uncertain event detector, query steps and the reward are added by transforms.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from laqbl_rl.keys import ACTION, DONE, LABELS, OBSERVATION, REWARD, STEP_COUNT, TERMINATED, TRUNCATED
+
+GRID_SIZE = 7  #: side of the square map
+CENTRE = GRID_SIZE // 2  #: the agent's start row and column: (3, 3); never an event cell
+EMPTY = -1  #: ``event_map`` value of a cell without event
+AB_CELL = -2  #: ``event_map`` value of the "ab" cells (uncertain group 0); group g is stored as ``-2 - g``
+
+#: (d_row, d_col) of each action; row 0 is the top row of the image, column 0 its left column.
+MOVES = ((-1, 0), (0, 1), (1, 0), (0, -1), (0, 0))
+UP, RIGHT, DOWN, LEFT, STAY = range(5)
+NUM_MOVES = 4  #: the paper's policies choose among actions 0..3 only; 4 (stay) is for query steps
+CELLS_PER_UNCERTAIN_GROUP = 2  #: how many cells each uncertain group (the "ab" cell) occupies
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
+
+
+class GridLTLEnv(EnvBase):
+    """LetterWorld-style 7x7 grid with 10 unique events and one uncertain "ab" event placed twice.
+
+    The map of the paper's grid experiments (Sections V.A-V.B): the events ``c``..``l`` each occupy one
+    cell, and the special ``ab`` cell occupies two cells; at an ``ab`` cell the agent satisfies ``a`` or
+    ``b``, drawn once per episode (probability 1/2 each, the same for both ``ab`` cells). The agent always
+    starts at the centre ``(3, 3)``, which never holds an event.
+
+    =============================  =======================================================================
+    Observation (``observation``)  float32 ``[B, 13, 7, 7]`` in {0, 1}: channels 0..11 = the events in the
+                                   order of :attr:`propositions` (an ``ab`` cell sets both channel 0 (a)
+                                   and channel 1 (b): the image never reveals the episode's true event),
+                                   channel 12 = the agent (one-hot). LTL2Action's 7x7x13 image, channels
+                                   first for ``Conv2d``.
+    Labels (``labels``)            bool ``[B, 12]``: the labeling function L(s), the propositions true at
+                                   the agent's cell (after reset: the start cell, which is empty; after a
+                                   step: the cell reached). At most one is true; an ``ab`` cell gives the
+                                   episode's true event (a or b). Hidden state for rewards and the
+                                   detector, not an input of the paper's policies.
+    Step count (``step_count``)    int64 ``[B, 1]``: env steps taken this episode (every step counts).
+    Action (``action``)            int64 ``[B]``, ``Categorical(5)``: 0 up, 1 right, 2 down, 3 left,
+                                   4 stay. ``stay`` exists so that query steps (added later by a
+                                   transform) can leave the agent in place; the paper's action policies
+                                   only choose among the 4 moves (0..3, see ``NUM_MOVES``).
+    Transition                     Deterministic. Borders are toroidal: a move off an edge wraps to the
+                                   opposite edge, as in LTL2Action's LetterEnv, whose grid the paper
+                                   reuses (and the map-rejection rule below is defined for that
+                                   topology: with walls, other maps would be rejected).
+    Reward (``reward``)            float32 ``[B, 1]``, always 0: the reward is a transform's business.
+    Termination                    ``terminated`` is always False in the base env (transforms end episodes
+                                   on formula success/failure or a failed query).
+    Truncation                     ``truncated`` = ``done`` = True when ``step_count`` reaches
+                                   ``max_steps`` (default 200, the paper's episode length). Stepping on
+                                   without a reset keeps counting (outside the spec's bound).
+    Options                        ``num_envs`` (B), ``seed``, ``max_steps``, ``new_map_each_episode``,
+                                   ``device``.
+    =============================  =======================================================================
+
+    **Maps.** Event locations are random per seed and fixed for the env's lifetime (the paper: "randomized
+    for each seed"): the map is drawn from the env's own ``torch.Generator`` right after seeding, so it is a
+    function of the seed, and all B envs share it. ``set_seed(s)`` (also called by the constructor)
+    therefore redraws the map; give every worker of a collector the same seed to keep one map. With
+    ``new_map_each_episode=True`` every reset of an env draws a fresh map for that env (so the B envs'
+    maps differ). A drawn map is rejected and redrawn unless every cell is reachable from the start
+    through empty cells, i.e. by a path whose intermediate cells hold no event (LTL2Action's rule: its
+    flood fill expands only empty cells and requires all 49 cells to be reached; in particular every event
+    can be reached without passing over another event).
+
+    :attr:`event_map` (int64 ``[B, 7, 7]``) holds each cell's event: the proposition index (2..11 for
+    c..l), ``EMPTY = -1`` or ``AB_CELL = -2`` (uncertain group ``g`` is ``-2 - g``). :attr:`group_truth`
+    (int64 ``[B, G]``) is the proposition index each uncertain group stands for in the current episode and
+    :attr:`agent_pos` (int64 ``[B, 2]``) the agent's (row, col). They are meant for scripted policies,
+    transforms and tests; new tensors replace them when they change (no in-place writes), so a reference
+    kept by a caller is a stable snapshot.
+
+    **Batching.** ``batch_size = [num_envs]``; ``_step`` and ``_reset`` are vectorised. ``_reset`` honours
+    a ``"_reset"`` mask ``[B, 1]`` (only masked envs restart; the rest keep their state) and ``_step`` a
+    ``"_step"`` mask ``[B, 1]`` (written by ``rollout(break_when_any_done=False, break_when_all_done=True)``:
+    unmasked envs neither move nor count).
+    The env counts steps and truncates by itself: do not add TorchRL's ``StepCounter`` on top (it would
+    write the same ``step_count`` key).
+    """
+
+    propositions = ("a", "b", "c", "d", "e", "f", "g", "h", "i", "j", "k", "l")
+    uncertain_groups = (("a", "b"),)
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        seed: int | None = 0,
+        max_steps: int = 200,
+        new_map_each_episode: bool = False,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        if not _is_int(num_envs) or num_envs < 1:
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        if not _is_int(max_steps) or max_steps < 1:
+            raise ValueError(f"max_steps must be an int >= 1, got {max_steps!r}")
+        if seed is not None and not _is_int(seed):
+            raise TypeError(f"seed must be an int or None, got {seed!r}")
+        num_envs, max_steps = int(num_envs), int(max_steps)
+        if not isinstance(new_map_each_episode, bool):
+            raise TypeError(f"new_map_each_episode must be a bool, got {new_map_each_episode!r}")
+        super().__init__(device=torch.device(device), batch_size=torch.Size([num_envs]))
+        self.num_envs = num_envs
+        self.max_steps = max_steps
+        self.new_map_each_episode = new_map_each_episode
+        self._build_tables()
+        self._make_specs()
+        self._arange = torch.arange(num_envs, device=self.device)
+        self._rng = torch.Generator(device="cpu")  # draws happen on the CPU, results move to self.device
+        self.set_seed(seed)
+
+    # -- construction ---------------------------------------------------------------------------------
+    def _build_tables(self) -> None:
+        props, groups = self.propositions, self.uncertain_groups
+        in_group = {p for group in groups for p in group}
+        if len(in_group) != sum(len(group) for group in groups) or not in_group <= set(props):
+            raise ValueError(f"uncertain_groups {groups} must be disjoint subsets of {props}")
+        unique = [props.index(p) for p in props if p not in in_group]
+        codes = unique + [-2 - g for g in range(len(groups)) for _ in range(CELLS_PER_UNCERTAIN_GROUP)]
+        n_cells = GRID_SIZE * GRID_SIZE
+        if len(codes) > n_cells - 1:
+            raise ValueError(f"{len(codes)} event cells do not fit on a {GRID_SIZE}x{GRID_SIZE} map")
+        self._codes = torch.tensor(codes, dtype=torch.int64)  # the event of each placed cell
+        centre = CENTRE * GRID_SIZE + CENTRE
+        self._free_cells = torch.tensor([c for c in range(n_cells) if c != centre], dtype=torch.int64)
+        # channel membership of each code, indexed by code + offset (offset maps the lowest code to 0)
+        self._code_offset = 1 + len(groups)
+        membership = torch.zeros(self._code_offset + len(props), len(props), dtype=torch.bool)
+        for p in unique:
+            membership[p + self._code_offset, p] = True
+        for g, group in enumerate(groups):
+            for p in group:
+                membership[-2 - g + self._code_offset, props.index(p)] = True
+        self._membership = membership.to(self.device)
+        self._group_members = [torch.tensor([props.index(p) for p in group]) for group in groups]
+        # _next_cell[cell, action]: the flat cell index (row * 7 + col) reached, wrapping round the torus
+        rows, cols = torch.arange(n_cells) // GRID_SIZE, torch.arange(n_cells) % GRID_SIZE
+        moves = torch.tensor(MOVES, dtype=torch.int64)
+        nxt_rows = (rows[:, None] + moves[None, :, 0]) % GRID_SIZE
+        nxt_cols = (cols[:, None] + moves[None, :, 1]) % GRID_SIZE
+        self._next_cell = (nxt_rows * GRID_SIZE + nxt_cols).to(self.device)  # int64 [49, 5]
+        self._agent_planes = torch.eye(n_cells, dtype=torch.float32, device=self.device)  # row = cell
+        self._centre_cell = centre
+
+    def _make_specs(self) -> None:
+        B, P, S = self.num_envs, len(self.propositions), GRID_SIZE
+        dev = self.device
+        self.full_observation_spec = Composite(
+            {
+                OBSERVATION: Bounded(0.0, 1.0, shape=(B, P + 1, S, S), dtype=torch.float32, device=dev),
+                LABELS: Binary(n=P, shape=(B, P), dtype=torch.bool, device=dev),
+                STEP_COUNT: Bounded(0, self.max_steps, shape=(B, 1), dtype=torch.int64, device=dev),
+            },
+            shape=(B,),
+            device=dev,
+        )
+        self.full_action_spec = Composite(
+            {ACTION: Categorical(len(MOVES), shape=(B,), dtype=torch.int64, device=dev)},
+            shape=(B,),
+            device=dev,
+        )
+        self.full_reward_spec = Composite(
+            {REWARD: Unbounded(shape=(B, 1), dtype=torch.float32, device=dev)}, shape=(B,), device=dev
+        )
+        self.full_done_spec = Composite(
+            {
+                key: Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev)
+                for key in (DONE, TERMINATED, TRUNCATED)
+            },
+            shape=(B,),
+            device=dev,
+        )
+
+    # -- maps -----------------------------------------------------------------------------------------
+    @staticmethod
+    def _valid_maps(maps: torch.Tensor) -> torch.Tensor:
+        """bool [N]: every cell reachable from the centre by a path whose intermediate cells are empty.
+
+        Vectorised flood fill on the torus: only reached *empty* cells spread to their 4 neighbours.
+        """
+        empty = maps == EMPTY
+        reached = torch.zeros_like(empty)
+        reached[:, CENTRE, CENTRE] = True
+        while True:
+            src = reached & empty
+            grown = (
+                reached
+                | src.roll(1, 1)
+                | src.roll(-1, 1)
+                | src.roll(1, 2)
+                | src.roll(-1, 2)
+            )
+            if torch.equal(grown, reached):
+                return reached.flatten(1).all(1)
+            reached = grown
+
+    def _draw_maps(self, n: int) -> torch.Tensor:
+        """int64 [n, 7, 7]: n valid maps from the env's generator (batched rejection sampling)."""
+        S, k_codes = GRID_SIZE, self._codes.numel()
+        out = torch.empty(n, S, S, dtype=torch.int64)
+        todo = torch.arange(n)
+        while todo.numel() > 0:
+            k = todo.numel()
+            order = torch.rand(k, self._free_cells.numel(), generator=self._rng).argsort(dim=1)
+            cells = self._free_cells[order[:, :k_codes]]
+            maps = torch.full((k, S * S), EMPTY, dtype=torch.int64)
+            maps.scatter_(1, cells, self._codes.expand(k, -1))
+            maps = maps.view(k, S, S)
+            ok = self._valid_maps(maps)
+            out[todo[ok]] = maps[ok]
+            todo = todo[~ok]
+        return out.to(self.device)
+
+    def _channels(self, maps: torch.Tensor) -> torch.Tensor:
+        """float32 [n, 12, 7, 7]: the event channels of the observation for the given maps."""
+        return self._membership[maps + self._code_offset].permute(0, 3, 1, 2).to(torch.float32)
+
+    def _cell_labels_of(self, maps: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
+        """bool [n, 49, 12]: the labels at every cell, given the maps and the episodes' group truth."""
+        code = maps.flatten(1)  # [n, 49]
+        group = (-2 - code).clamp(min=0)
+        event = torch.where(code <= AB_CELL, truth.gather(1, group), code)  # -1 = no event
+        onehot = torch.nn.functional.one_hot(event.clamp(min=0), len(self.propositions)).bool()
+        return onehot & (event >= 0).unsqueeze(-1)
+
+    def _draw_truth(self, n: int) -> torch.Tensor:
+        """int64 [n, G]: for each uncertain group, the proposition it stands for this episode."""
+        cols = [
+            members[torch.randint(len(members), (n,), generator=self._rng)]
+            for members in self._group_members
+        ]
+        return torch.stack(cols, dim=1).to(self.device)
+
+    # -- public state ---------------------------------------------------------------------------------
+    @property
+    def agent_pos(self) -> torch.Tensor:
+        """int64 [B, 2]: the agent's (row, col) in every env (a new tensor at each call)."""
+        return torch.stack([self._cell // GRID_SIZE, self._cell % GRID_SIZE], dim=1)
+
+    @property
+    def group_truth(self) -> torch.Tensor:
+        """int64 [B, G]: the proposition index each uncertain group stands for this episode."""
+        return self._group_truth
+
+    # -- EnvBase --------------------------------------------------------------------------------------
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is None:
+            seed = int(torch.randint(0, 2**62, (), dtype=torch.int64).item())
+        self._rng.manual_seed(int(seed))
+        B = self.num_envs
+        if self.new_map_each_episode:
+            self.event_map = self._draw_maps(B)
+        else:
+            self.event_map = self._draw_maps(1).expand(B, -1, -1).clone()
+        self._event_obs = self._channels(self.event_map)
+        self._group_truth = self._draw_truth(B)
+        self._cell_labels = self._cell_labels_of(self.event_map, self._group_truth)
+        self._cell = torch.full((B,), self._centre_cell, dtype=torch.int64, device=self.device)
+        self._step_count = torch.zeros(B, 1, dtype=torch.int64, device=self.device)
+
+    def _observe(self) -> TensorDict:
+        B, S = self.num_envs, GRID_SIZE
+        agent = self._agent_planes[self._cell].view(B, 1, S, S)
+        obs = torch.cat([self._event_obs, agent], dim=1)
+        labels = self._cell_labels[self._arange, self._cell]
+        truncated = self._step_count >= self.max_steps
+        return TensorDict(
+            {
+                OBSERVATION: obs,
+                LABELS: labels,
+                STEP_COUNT: self._step_count.clone(),
+                DONE: truncated,
+                TERMINATED: torch.zeros_like(truncated),
+                TRUNCATED: truncated.clone(),
+            },
+            batch_size=self.batch_size,
+            device=self.device,
+        )
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        B = self.num_envs
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        if mask is None:
+            rows = torch.ones(B, dtype=torch.bool, device=self.device)
+        else:
+            rows = mask.reshape(B).to(self.device)
+        n = int(rows.sum().item())
+        if n > 0:
+            if self.new_map_each_episode:
+                event_map = self.event_map.clone()
+                event_map[rows] = self._draw_maps(n)
+                self.event_map = event_map
+                event_obs = self._event_obs.clone()
+                event_obs[rows] = self._channels(event_map[rows])
+                self._event_obs = event_obs
+            truth = self._group_truth.clone()
+            truth[rows] = self._draw_truth(n)
+            self._group_truth = truth
+            cell_labels = self._cell_labels.clone()
+            cell_labels[rows] = self._cell_labels_of(self.event_map[rows], truth[rows])
+            self._cell_labels = cell_labels
+            self._cell = torch.where(rows, self._centre_cell, self._cell)
+            self._step_count = torch.where(rows.unsqueeze(1), 0, self._step_count)
+        return self._observe()
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get(ACTION).reshape(self.num_envs)
+        cell = self._next_cell[self._cell, action]
+        partial = tensordict.get("_step", None)
+        if partial is None:
+            self._cell = cell
+            self._step_count = self._step_count + 1
+        else:
+            active = partial.reshape(self.num_envs).to(self.device)
+            self._cell = torch.where(active, cell, self._cell)
+            self._step_count = self._step_count + active.unsqueeze(1).to(torch.int64)
+        out = self._observe()
+        out.set(REWARD, torch.zeros(self.num_envs, 1, dtype=torch.float32, device=self.device))
+        return out

@@ -1,0 +1,133 @@
+"""Evaluate a policy with the paper's metrics (Section V.B.3, Table I; :mod:`laqbl_rl.metrics`).
+
+    python -m laqbl_rl.evaluate --env grid --policy scripted:reactive --episodes 1000 --seed 1 --json
+    python -m laqbl_rl.evaluate --checkpoint runs/ours/checkpoint.pt --episodes 1000 --depth 5 --json
+
+Episodes are split evenly over ``--num-envs`` parallel envs (each runs its quota, so short episodes are
+not over-represented). Prints a table, or one JSON object with ``--json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import torch
+
+from .metrics import EpisodeMetrics
+from .policies.scripted import SCRIPTED_POLICIES, ScriptedPolicy
+
+__all__ = ["evaluate", "main", "make_env"]
+
+
+def make_env(env: str, num_envs: int, method: str, seed: int, **options):
+    if env == "grid":
+        from .envs.factory import make_grid_env
+
+        return make_grid_env(num_envs, method, seed, **options)
+    if env == "pipe":
+        from .envs import make_pipe_env
+
+        return make_pipe_env(num_envs, method, seed, **options)
+    raise ValueError(f"unknown env {env!r}; choose 'grid' or 'pipe'")
+
+
+@torch.no_grad()
+def evaluate(env, policy, episodes: int, max_env_steps: int | None = None) -> dict:
+    """Run ``policy`` (callable td -> td) on the batched ``env`` until every env finished its quota."""
+    b = env.batch_size[0]
+    quota = math.ceil(episodes / b)
+    metrics = EpisodeMetrics(b, quota)
+    td = env.reset()
+    limit = max_env_steps or quota * 10 * 1000
+    for _ in range(limit):
+        td = policy(td)
+        out, td = env.step_and_maybe_reset(td)
+        metrics.update(out.get("next"))
+        if metrics.complete:
+            break
+    else:
+        raise RuntimeError(f"evaluation did not finish {episodes} episodes in {limit} steps")
+    # keep exactly `episodes`: the first ones of each env's quota, interleaved
+    summary = _trim(metrics, episodes).summary()
+    return summary
+
+
+def _trim(metrics: EpisodeMetrics, episodes: int) -> EpisodeMetrics:
+    n = len(metrics)
+    if n <= episodes:
+        return metrics
+    out = EpisodeMetrics(metrics.num_envs)
+    out.episodes = {k: v[:episodes] for k, v in metrics.episodes.items()}
+    return out
+
+
+def _format(summary: dict) -> str:
+    width = max(len(k) for k in summary)
+    lines = []
+    for k, v in summary.items():
+        lines.append(f"{k:<{width}}  {v:.4f}" if isinstance(v, float) else f"{k:<{width}}  {v}")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m laqbl_rl.evaluate", description=__doc__.split("\n")[0])
+    p.add_argument("--env", default="grid", choices=["grid", "pipe"])
+    p.add_argument("--policy", default=None, help=f"scripted:{{{','.join(SCRIPTED_POLICIES)}}} or random")
+    p.add_argument("--checkpoint", default=None, help="a training checkpoint (evaluates its learned policies)")
+    p.add_argument("--method", default=None, help="env stack (default: ours, or the checkpoint's method)")
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--num-envs", type=int, default=50)
+    p.add_argument("--seed", type=int, default=10_000, help="episode seed (keep it distinct from training seeds)")
+    p.add_argument("--map-seed", type=int, default=None, help="map of this training seed (default: --seed)")
+    p.add_argument("--depth", default="2-4", help="task depth: 2-4 (training distribution) or 5 (OOD)")
+    p.add_argument("--p-expert", type=float, default=0.5)
+    p.add_argument("--query-failure-prob", type=float, default=0.0)
+    p.add_argument("--bonus", type=float, default=0.4)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if (args.policy is None) == (args.checkpoint is None):
+        print("error: give exactly one of --policy or --checkpoint", file=sys.stderr)
+        return 2
+    if args.episodes < 1 or args.num_envs < 1:
+        print("error: --episodes and --num-envs must be >= 1", file=sys.stderr)
+        return 2
+    torch.set_num_threads(1)
+    options = dict(depth=args.depth, p_expert=args.p_expert, query_failure_prob=args.query_failure_prob,
+                   bonus=args.bonus, map_seed=args.map_seed)
+    num_envs = min(args.num_envs, args.episodes)
+    try:
+        if args.checkpoint is not None:
+            from .training.checkpoint import load_policy_for_eval
+
+            env, policy, info = load_policy_for_eval(args.checkpoint, args.env, num_envs, args.seed, args.method,
+                                                     **options)
+            name = f"checkpoint:{args.checkpoint}"
+        else:
+            method = args.method or "ours"
+            env = make_env(args.env, num_envs, method, args.seed, **options)
+            kind, _, behaviour = args.policy.partition(":")
+            if kind == "scripted":
+                policy = ScriptedPolicy(env, behaviour)
+            elif kind == "random":
+                policy = lambda td: env.rand_action(td)  # noqa: E731
+            else:
+                raise ValueError(f"unknown policy {args.policy!r}; use scripted:<name> or random")
+            name = args.policy
+        summary = evaluate(env, policy, args.episodes)
+    except (ValueError, FileNotFoundError, RuntimeError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    summary = {"policy": name, "env": args.env, "depth": args.depth, "seed": args.seed, **summary}
+    print(json.dumps(summary) if args.json else _format(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

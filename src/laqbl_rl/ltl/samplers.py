@@ -1,0 +1,258 @@
+"""Task samplers: the paper's grid task space (Section V.B.1), the six until tasks of Section V.A, and
+LTL2Action's ``Until_a_b_c_d`` / ``Eventually_a_b_c_d`` samplers.
+
+A sampler is called with a :class:`random.Random` and returns a :class:`Task`: the formula and, where
+the task has one, the *uncertain disjunction* (the disjunct whose first events lie on the uncertain
+cell), which the r~ bonus and the reactivity metric need.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass
+from math import comb, perm
+from typing import Callable, Sequence
+
+from .formula import FALSE, Formula, conj, disj, eventually, neg, prop, until
+from .syntax import parse
+
+__all__ = [
+    "Task",
+    "TaskSampler",
+    "GridTaskSampler",
+    "FixedTaskSampler",
+    "UntilTaskSampler",
+    "EventuallyTaskSampler",
+    "SECTION_VA_TASKS",
+    "make_sampler",
+    "parse_depth",
+]
+
+
+@dataclass(frozen=True)
+class Task:
+    """A sampled instruction.
+
+    Attributes:
+        formula: the LTL instruction phi.
+        uncertain: the uncertain disjunction (a subformula of ``formula``), or ``FALSE`` if the task has
+            none; the environment pays r~ when the truth completes it (paper Section V.B.1).
+    """
+
+    formula: Formula
+    uncertain: Formula = FALSE
+
+
+TaskSampler = Callable[[random.Random], Task]
+
+
+def sequence(props: Sequence[str]) -> Formula:
+    """``F(p1 & F(p2 & ... F pn))``: visit ``props`` in order (an eventually-sequence)."""
+    f = eventually(prop(props[-1]))
+    for p in reversed(props[:-1]):
+        f = eventually(conj(prop(p), f))
+    return f
+
+
+def parse_depth(depth) -> tuple[int, int]:
+    """``3`` -> (3, 3); ``"2-4"`` -> (2, 4); ``(2, 4)`` -> (2, 4)."""
+    try:
+        if isinstance(depth, str):
+            lo, _, hi = depth.partition("-")
+            lo, hi = int(lo), int(hi or lo)
+        elif isinstance(depth, int):
+            lo = hi = depth
+        else:
+            lo, hi = (int(x) for x in depth)
+    except (TypeError, ValueError):
+        raise ValueError(f"depth must be an int, 'lo-hi' or (lo, hi); got {depth!r}") from None
+    if not 1 <= lo <= hi:
+        raise ValueError(f"depth range must satisfy 1 <= lo <= hi, got {lo}-{hi}")
+    return lo, hi
+
+
+def _is_subsequence(short: Sequence[str], long: Sequence[str]) -> bool:
+    it = iter(long)
+    return all(p in it for p in short)
+
+
+class GridTaskSampler:
+    """The paper's grid task space (Section V.B.1).
+
+    ``phi = (F(a & S_a) | F(b & S_b)) | S_c`` or ``S_c | (F(a & S_a) | F(b & S_b))`` (side drawn
+    uniformly): a disjunction of three eventually-sequences. The *uncertain disjunction*
+    ``F(a & S_a) | F(b & S_b)`` holds the two sequences that start at the ab cell; the third ``S_c``
+    uses neither ``a`` nor ``b``. A sequence's *depth* is its number of propositions, drawn
+    independently for each of the three sequences from ``depth`` (paper: 2..4 for training, 5 for the
+    out-of-distribution test). ``S_c`` is drawn first from ``others`` (default c..l), distinct
+    propositions; the tails of the two uncertain sequences are drawn from the remaining ones (distinct
+    within a tail; the two tails may share propositions, but neither tail is a subsequence of the
+    other). These constraints are what make the three traces of Fig. 4 separate: completing ``S_c``
+    never completes a branch of the uncertain disjunction by accident, following the ``a`` branch
+    never also completes the ``b`` branch (a subsequence would: ``F(a & F d) | F(b & F d)`` leaves no
+    uncertainty after the ab cell), and no disjunct is absorbed by another in simplification. So the
+    depth is at most ``(len(others) + 1) // 2`` (5 for c..l).
+
+    Size of the space (:meth:`count`): with ``n = len(others)``, depths ``D`` and ``L = {d - 1 : d in D}``,
+    ``2 * sum_{c in D} P(n, c) * G(n - c)`` where ``G(m)`` counts ordered tail pairs from ``m``
+    propositions, ``G(m) = T(m)**2 - 2 * sum_{k <= l in L} P(m, l) * C(l, k) + sum_{l in L} P(m, l)``
+    (all pairs, minus those where one tail is a subsequence of the other), ``T(m) = sum_{l in L} P(m, l)``,
+    ``P(n, k) = n!/(n-k)!``. For the defaults (n=10, D=2..4) that is 348,324,480 distinct formulas, and
+    863,654,400 at depth 5. (The paper states "over 197 million" without saying how it counts.)
+    """
+
+    def __init__(self, depth="2-4", uncertain=("a", "b"), others: Sequence[str] = tuple("cdefghijkl")):
+        self.depth = parse_depth(depth)
+        self.uncertain_props = tuple(uncertain)
+        self.others = tuple(others)
+        if len(self.uncertain_props) != 2:
+            raise ValueError(f"uncertain must name exactly two propositions, got {uncertain!r}")
+        clash = set(self.uncertain_props) & set(self.others)
+        if clash:
+            raise ValueError(f"the other propositions must not include the uncertain ones: {sorted(clash)}")
+        limit = (len(self.others) + 1) // 2
+        if self.depth[1] > limit:
+            raise ValueError(
+                f"depth {self.depth[1]} is more than this task space can make with {len(self.others)} other "
+                f"propositions ({self.others}): the third sequence and the uncertain tails need disjoint "
+                f"propositions, so the depth must be <= {limit}"
+            )
+        if self.depth[0] < 2:
+            raise ValueError(f"a grid task sequence has depth >= 2 (the ab event then more), got {depth!r}")
+
+    def __call__(self, rng: random.Random) -> Task:
+        lo, hi = self.depth
+        pa, pb = self.uncertain_props
+        third = rng.sample(self.others, rng.randint(lo, hi))
+        rest = [p for p in self.others if p not in third]
+        tail_a = rng.sample(rest, rng.randint(lo, hi) - 1)
+        while True:
+            tail_b = rng.sample(rest, rng.randint(lo, hi) - 1)
+            if not (_is_subsequence(tail_a, tail_b) or _is_subsequence(tail_b, tail_a)):
+                break
+        seq_a = sequence([pa, *tail_a])
+        seq_b = sequence([pb, *tail_b])
+        seq_c = sequence(third)
+        unc = disj(seq_a, seq_b)
+        formula = disj(unc, seq_c) if rng.random() < 0.5 else disj(seq_c, unc)
+        return Task(formula, unc)
+
+    def count(self) -> int:
+        """Number of distinct formulas this sampler can produce (formula in the class docstring)."""
+        n = len(self.others)
+        depths = range(self.depth[0], self.depth[1] + 1)
+        tails = [d - 1 for d in depths]
+
+        def pairs(m: int) -> int:
+            total = sum(perm(m, t) for t in tails) ** 2
+            sub = sum(perm(m, long) * comb(long, short) for long in tails for short in tails if short <= long)
+            same = sum(perm(m, t) for t in tails)
+            return total - 2 * sub + same
+
+        return 2 * sum(perm(n, c) * pairs(n - c) for c in depths)
+
+
+#: Six fixed tasks with until operators for the Section V.A experiment. The paper shows its six tasks
+#: only in a figure (Fig. 5b) whose content is not in the source we have; these follow its description
+#: (each uses the ab cell and an until operator), and each lists its uncertain disjunction (or none).
+SECTION_VA_TASKS: tuple[tuple[str, str], ...] = (
+    ("(!c U a) & F d | (!c U b) & F e", "(!c U a) & F d | (!c U b) & F e"),
+    ("!d U (a & F c) | !e U (b & F f)", "!d U (a & F c) | !e U (b & F f)"),
+    ("F (a & F g) | F (b & F h) | !i U j", "F (a & F g) | F (b & F h)"),
+    ("!a U c", "false"),
+    ("!b U (d & F e)", "false"),
+    ("F (a & (!k U l)) | F (b & (!l U k))", "F (a & (!k U l)) | F (b & (!l U k))"),
+)
+
+
+class FixedTaskSampler:
+    """Uniform choice among fixed tasks; ``tasks`` holds (formula text, uncertain disjunct text) pairs."""
+
+    def __init__(self, tasks: Sequence[tuple[str, str]] = SECTION_VA_TASKS):
+        self.tasks = tuple(Task(parse(f), parse(u)) for f, u in tasks)
+        if not self.tasks:
+            raise ValueError("FixedTaskSampler needs at least one task")
+
+    def __call__(self, rng: random.Random) -> Task:
+        return rng.choice(self.tasks)
+
+    def count(self) -> int:
+        return len(set(t.formula for t in self.tasks))
+
+
+class UntilTaskSampler:
+    """LTL2Action's ``Until_<min_levels>_<max_levels>_<min_conj>_<max_conj>``: a conjunction of until
+    chains, each level avoiding one proposition until reaching the next, e.g. level 2:
+    ``!a U (b & (!c U d))``. Propositions are all distinct."""
+
+    def __init__(self, propositions, min_levels=1, max_levels=2, min_conjunctions=1, max_conjunctions=2):
+        self.propositions = tuple(propositions)
+        self.levels = (int(min_levels), int(max_levels))
+        self.conjunctions = (int(min_conjunctions), int(max_conjunctions))
+        need = 2 * self.levels[1] * self.conjunctions[1]
+        if need > len(self.propositions):
+            raise ValueError(f"Until sampler needs {need} propositions, the domain has {len(self.propositions)}")
+
+    def __call__(self, rng: random.Random) -> Task:
+        n_conj = rng.randint(*self.conjunctions)
+        p = rng.sample(self.propositions, 2 * self.levels[1] * n_conj)
+        f, b = None, 0
+        for _ in range(n_conj):
+            task = until(neg(prop(p[b])), prop(p[b + 1]))
+            b += 2
+            for _ in range(1, rng.randint(*self.levels)):
+                task = until(neg(prop(p[b])), conj(prop(p[b + 1]), task))
+                b += 2
+            f = task if f is None else conj(task, f)
+        return Task(f)
+
+
+class EventuallyTaskSampler:
+    """LTL2Action's ``Eventually_<min_levels>_<max_levels>_<min_conj>_<max_conj>``: a conjunction of
+    eventually-sequences; each step is one proposition or, with probability 1/4, a disjunction of two;
+    consecutive steps never share a proposition."""
+
+    def __init__(self, propositions, min_levels=1, max_levels=5, min_conjunctions=1, max_conjunctions=4):
+        self.propositions = tuple(propositions)
+        self.levels = (int(min_levels), int(max_levels))
+        self.conjunctions = (int(min_conjunctions), int(max_conjunctions))
+        if len(self.propositions) < 4:
+            raise ValueError("Eventually sampler needs at least 4 propositions")
+
+    def _step(self, names) -> Formula:
+        return prop(names[0]) if len(names) == 1 else disj(prop(names[0]), prop(names[1]))
+
+    def __call__(self, rng: random.Random) -> Task:
+        f = None
+        for _ in range(rng.randint(*self.conjunctions)):
+            steps, last = [], ()
+            for _ in range(rng.randint(*self.levels)):
+                population = [p for p in self.propositions if p not in last]
+                last = tuple(rng.sample(population, 2 if rng.random() < 0.25 else 1))
+                steps.append(last)
+            seq = eventually(self._step(steps[-1]))
+            for s in reversed(steps[:-1]):
+                seq = eventually(conj(self._step(s), seq))
+            f = seq if f is None else conj(seq, f)
+        return Task(f)
+
+
+def make_sampler(spec: str, propositions: Sequence[str] = tuple("abcdefghijkl"), depth="2-4") -> TaskSampler:
+    """Build a sampler by id: ``grid`` (paper V.B, uses ``depth``), ``section_va``, ``Until_1_3_1_2``,
+    ``Eventually_1_5_1_4`` (LTL2Action's ids: min/max levels, min/max conjunctions)."""
+    name, *args = spec.split("_")
+    try:
+        if spec == "grid":
+            others = [p for p in propositions if p not in ("a", "b")]
+            return GridTaskSampler(depth=depth, others=others)
+        if spec == "section_va":
+            return FixedTaskSampler()
+        if name in ("Until", "UntilTasks") and len(args) == 4:
+            return UntilTaskSampler(propositions, *map(int, args))
+        if name == "Eventually" and len(args) == 4:
+            return EventuallyTaskSampler(propositions, *map(int, args))
+    except ValueError as e:
+        raise ValueError(f"cannot build task sampler {spec!r}: {e}") from None
+    raise ValueError(
+        f"unknown task sampler {spec!r}; known: 'grid', 'section_va', 'Until_a_b_c_d', 'Eventually_a_b_c_d'"
+    )

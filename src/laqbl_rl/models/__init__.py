@@ -1,0 +1,35 @@
+"""Neural networks of LAQBL (paper Sec. IV): the belief-LTL embedding (Eq. 4), state encoders and
+the TorchRL actor-critic modules of the action and query policies.
+
+>>> from laqbl_rl.models import make_laqbl_policies
+>>> nets = make_laqbl_policies(vocab_size=22, n_moves=4, state="grid")
+>>> nets.action_keys
+['action', 'query']
+"""
+
+from .actor_critic import (
+    BELIEF_KEYS,
+    LAQBLPolicies,
+    StateBeliefEncoder,
+    ltl2action_init_,
+    make_actor_critic,
+    make_laqbl_policies,
+    make_state_encoder,
+)
+from .belief_embedding import BeliefLTLEmbedding, unique_graphs
+from .encoders import GridCNN, ImageCNN, RGCNRootEncoder
+
+__all__ = [
+    "BELIEF_KEYS",
+    "BeliefLTLEmbedding",
+    "GridCNN",
+    "ImageCNN",
+    "LAQBLPolicies",
+    "RGCNRootEncoder",
+    "StateBeliefEncoder",
+    "ltl2action_init_",
+    "make_actor_critic",
+    "make_laqbl_policies",
+    "make_state_encoder",
+    "unique_graphs",
+]

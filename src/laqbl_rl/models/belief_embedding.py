@@ -1,0 +1,112 @@
+"""The belief-LTL embedding ``E_belief`` of the paper (Sec. IV.B, Eq. 4).
+
+    e_b = E_belief({(psi, b(psi)) | psi in Psi}) = f( sum_{psi in Psi} x_psi * b(psi) )
+
+``x_psi`` is the R-GCN feature of the root node of formula ``psi``'s syntax-tree graph
+(:class:`~laqbl_rl.models.encoders.RGCNRootEncoder`), the belief ``b(psi)`` is the weight ``W_psi``
+of the edge joining that root to the belief node, and ``f`` is a 1-layer fully-connected readout.
+
+Efficiency: formulas repeat heavily across environments, belief slots and time steps (a PPO
+minibatch of 256 samples x K=8 slots typically holds a few dozen distinct formulas), so the R-GCN
+runs once per *unique* graph of the batch; the weighted sum is then a scatter (``index_add``) of
+the unique features onto the samples.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from ..graphs import to_pyg_batch
+from .encoders import RGCNRootEncoder
+
+__all__ = ["BeliefLTLEmbedding", "unique_graphs"]
+
+
+def unique_graphs(
+    tokens: torch.Tensor, parents: torch.Tensor, edge_types: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Deduplicate ``[R, N]`` padded graphs (rows): returns ``(tokens [U, n], parents [U, n],
+    edge_types [U, n], inverse [R])`` with ``row r == unique row inverse[r]``, all int64.
+
+    The all-padding tail columns shared by every row are cut (``n <= N`` is the longest graph), and
+    each node's (token, parent, edge type) is packed into one int64 so that ``torch.unique(dim=0)``
+    compares ``n`` columns instead of ``3N``.
+    """
+    tok, par, et = tokens.long(), parents.long(), edge_types.long()
+    n = max(int((tok != 0).any(dim=0).sum()), 1)  # nodes are a prefix of each row (pre-order)
+    tok, par, et = tok[:, :n], par[:, :n], et[:, :n]
+    # token < 2^15 (int16), parent + 1 in [0, 2^15], edge type in [0, 255]: disjoint bit fields.
+    packed = (tok << 24) | ((par + 1) << 8) | (et & 0xFF)
+    uniq, inverse = torch.unique(packed, dim=0, return_inverse=True)
+    u_tok = uniq >> 24
+    u_par = ((uniq >> 8) & 0xFFFF) - 1
+    u_et = uniq & 0xFF
+    return u_tok, u_par, u_et, inverse
+
+
+class BeliefLTLEmbedding(nn.Module):
+    """``E_belief`` of Eq. (4): R-GCN root features, belief-weighted sum, linear readout ``f``.
+
+    ``f`` is ``Linear(hidden, out)`` with **no activation** after it, exactly LTL2Action's final
+    ``g_embed`` Linear. Consequences (both tested):
+
+    * a belief with a single formula ``psi`` at weight 1 gives ``e_b = f(x_psi)``, i.e. LTL2Action's
+      formula embedding, so this module also serves the LTL2Action (most-likely) baseline;
+    * since ``f`` is affine, ``e_b = sum_psi b(psi) f(x_psi)`` when the weights sum to 1.
+
+    Forward inputs are the tensordict entries of :mod:`laqbl_rl.keys`, with any leading dims ``*L``
+    (``[B]`` for collection, ``[B, T]`` for a rollout): ``tokens``/``parents``/``edge_types`` integer
+    ``[*L, K, N]`` (``BELIEF_TOKENS``/``BELIEF_PARENTS``/``BELIEF_EDGE_TYPES``), ``weights`` float
+    ``[*L, K]`` (``BELIEF_WEIGHTS``) and ``mask`` bool ``[*L, K]`` (``BELIEF_MASK``). Slots with
+    ``mask == False`` are ignored whatever they hold; a filled slot must hold a graph (root not PAD).
+    A sample with no filled slot gets ``f(0)``. The weights are used as given (not renormalised).
+
+    Args:
+        vocab_size: ``FormulaVocabulary.size``.
+        hidden: R-GCN width (32).
+        out: embedding width (32).
+        layers: R-GCN rounds (8).
+    """
+
+    def __init__(self, vocab_size: int, hidden: int = 32, out: int = 32, layers: int = 8):
+        super().__init__()
+        self.gnn = RGCNRootEncoder(vocab_size, hidden=hidden, layers=layers)
+        self.readout = nn.Linear(hidden, out)
+        self.out_features = int(out)
+
+    def root_features(
+        self, tokens: torch.Tensor, parents: torch.Tensor, edge_types: torch.Tensor
+    ) -> torch.Tensor:
+        """``x_psi`` for ``[G, N]`` graphs, one R-GCN pass over all of them (no deduplication)."""
+        return self.gnn(to_pyg_batch(tokens, parents, edge_types))
+
+    def forward(
+        self,
+        tokens: torch.Tensor,
+        parents: torch.Tensor,
+        edge_types: torch.Tensor,
+        weights: torch.Tensor,
+        mask: torch.Tensor,
+    ) -> torch.Tensor:
+        """Returns ``e_b``, float ``[*L, out]``."""
+        if weights.dim() < 1 or mask.shape != weights.shape:
+            raise ValueError(f"weights {tuple(weights.shape)} and mask {tuple(mask.shape)} must be [*L, K]")
+        if tokens.dim() != weights.dim() + 1 or tokens.shape[:-1] != weights.shape:
+            raise ValueError(f"graph tensors {tuple(tokens.shape)} must be [*L, K, N] for weights "
+                             f"{tuple(weights.shape)}")  # fmt: skip
+        if not tokens.shape == parents.shape == edge_types.shape:
+            raise ValueError("tokens, parents and edge_types must have one shape")
+        lead, k, n = weights.shape[:-1], weights.shape[-1], tokens.shape[-1]
+        num_samples = lead.numel()
+        slots = mask.reshape(-1).nonzero().squeeze(-1)  # flat (sample, slot) ids of the filled slots
+        pooled = torch.zeros(num_samples, self.gnn.out_features, device=weights.device,
+                             dtype=self.readout.weight.dtype)  # fmt: skip
+        if slots.numel() > 0:
+            u_tok, u_par, u_et, inverse = unique_graphs(
+                tokens.reshape(-1, n)[slots], parents.reshape(-1, n)[slots], edge_types.reshape(-1, n)[slots]
+            )
+            x = self.root_features(u_tok, u_par, u_et)  # [U, hidden]: one pass per unique graph
+            w = weights.reshape(-1)[slots].to(x.dtype).unsqueeze(-1)
+            pooled = pooled.index_add(0, torch.div(slots, k, rounding_mode="floor"), x[inverse] * w)
+        return self.readout(pooled).reshape(*lead, self.out_features)

@@ -1,0 +1,137 @@
+"""Scripted reference policies for the paper's task space (Section V.B.1, Fig. 4).
+
+They know the map (the base env's ``event_map`` and ``agent_pos``) and read the agent's belief (the
+:class:`~laqbl_rl.transforms.BeliefProgression` state: what a learning agent sees as tensors), never
+the truth. They query only on the cell whose event they are heading for.
+
+===============  =======================================================================================
+``through``      go to the nearest ab cell, query, then follow the most likely branch of the uncertain
+                 disjunction (behaviour i). Expected return with p_expert=0.5, r~=0.4:
+                 0.5 * 0.95 * 1.4 + 0.5 * 0.5 * 1.4 = 1.015
+``avoid``        complete the disjunct that uses neither a nor b (behaviour ii): return 1.0
+``reactive``     through, then after the ab query: continue if the detector was confident (max belief
+                 >= ``confidence``, default 0.9: the Expert), else avoid: 0.5 * 1.33 + 0.5 * 1.0 = 1.165
+===============  =======================================================================================
+
+The env stack must be LAQBL's (``QueryTurns`` with a query policy, or ``QueryTurns(query_policy=False)``
+for which the query decision is ignored); the base env must expose ``event_map`` [B,H,W] (proposition
+index per cell, -1 empty, <= -2 uncertain group), ``agent_pos`` [B,2], ``propositions``,
+``uncertain_groups``, the moves 0 up / 1 right / 2 down / 3 left and a ``toroidal`` attribute.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from .. import keys
+from ..ltl import Formula
+from ..transforms import BeliefProgression
+
+__all__ = ["ScriptedPolicy", "SCRIPTED_POLICIES", "sequences"]
+
+SCRIPTED_POLICIES = ("through", "avoid", "reactive")
+UP, RIGHT, DOWN, LEFT = 0, 1, 2, 3
+
+
+def _disjuncts(f: Formula) -> list[Formula]:
+    return _disjuncts(f.args[0]) + _disjuncts(f.args[1]) if f.op == "or" else [f]
+
+
+def sequences(f: Formula) -> list[tuple[str, ...]]:
+    """The eventually-sequences of a disjunction of them: ``F(a & F b) | F c`` -> [('a','b'), ('c',)]."""
+    out = []
+    for d in _disjuncts(f):
+        seq = []
+        while True:
+            if d.op != "eventually":
+                raise ValueError(f"scripted policies handle disjunctions of eventually-sequences, not {f}")
+            inner = d.args[0]
+            if inner.op == "prop":
+                seq.append(inner.name)
+                break
+            if inner.op == "and" and inner.args[0].op == "prop":
+                seq.append(inner.args[0].name)
+                d = inner.args[1]
+                continue
+            raise ValueError(f"scripted policies handle disjunctions of eventually-sequences, not {f}")
+        out.append(tuple(seq))
+    return out
+
+
+class ScriptedPolicy:
+    """Callable policy ``td -> td`` writing ``action`` (and ``query``) for every env of ``env``.
+
+    Args:
+        env: the TransformedEnv built by ``make_grid_env`` / ``make_pipe_env``.
+        behaviour: ``through`` | ``avoid`` | ``reactive``.
+        confidence: the reactive policy's threshold on the largest belief after the ab query.
+    """
+
+    def __init__(self, env, behaviour: str, confidence: float = 0.9):
+        if behaviour not in SCRIPTED_POLICIES:
+            raise ValueError(f"unknown scripted policy {behaviour!r}; choose one of {SCRIPTED_POLICIES}")
+        self.env = env
+        self.behaviour = behaviour
+        self.confidence = confidence
+        self.base = env.base_env
+        beliefs = [t for t in env.transform if isinstance(t, BeliefProgression)]
+        if not beliefs:
+            raise ValueError("ScriptedPolicy needs an env stack with a BeliefProgression transform")
+        self.belief = beliefs[0]
+        props = self.base.propositions
+        self.uncertain = {p for g in self.base.uncertain_groups for p in g}
+        self.group_of = {p: gi for gi, g in enumerate(self.base.uncertain_groups) for p in g}
+        self.index = {p: i for i, p in enumerate(props)}
+
+    # -- planning ----------------------------------------------------------------------------------
+    def _target(self, i: int) -> str:
+        """The proposition env i heads for next."""
+        ep = self.belief.episodes[i]
+        branches = ep.belief.branches()  # sorted by decreasing belief
+        psi, u, w = branches[0]
+        u_seqs = [] if u.is_constant else sequences(u)
+        others = [s for s in sequences(psi) if s not in u_seqs]
+        started = [s for s in u_seqs if s[0] not in self.uncertain]  # the ab event was observed
+        go_through = self.behaviour == "through" or (self.behaviour == "reactive" and (not started or w >= self.confidence))
+        if self.behaviour == "avoid" or not go_through:
+            return min(others, key=len)[0]
+        if started:
+            return min(started, key=len)[0]
+        return min(u_seqs, key=len)[0]  # an ab event: go to an ab cell and query
+
+    def _cells(self, i: int, p: str) -> torch.Tensor:
+        code = -2 - self.group_of[p] if p in self.uncertain else self.index[p]
+        return (self.base.event_map[i] == code).nonzero()
+
+    def _move(self, pos: torch.Tensor, cells: torch.Tensor) -> int:
+        h, w = self.base.event_map.shape[-2:]
+        d = cells - pos
+        if getattr(self.base, "toroidal", True):
+            d[:, 0] = (d[:, 0] + h // 2) % h - h // 2
+            d[:, 1] = (d[:, 1] + w // 2) % w - w // 2
+        dist = d.abs().sum(-1)
+        dr, dc = d[int(dist.argmin())].tolist()
+        if dr:
+            return DOWN if dr > 0 else UP
+        if dc:
+            return RIGHT if dc > 0 else LEFT
+        return UP  # already there (a move step): step off and come back is never needed by the tasks
+
+    def __call__(self, td):
+        b = td.batch_size[0]
+        phase = td.get(keys.PHASE, torch.zeros(b, dtype=torch.long)).tolist()
+        pos = self.base.agent_pos
+        action = [0] * b
+        query = [0] * b
+        for i in range(b):
+            target = self._target(i)
+            cells = self._cells(i, target)
+            here = bool((cells == pos[i]).all(-1).any())
+            if phase[i] == 1:
+                query[i] = int(here)
+            else:
+                action[i] = self._move(pos[i], cells) if not here else 0
+        td.set(keys.ACTION, torch.tensor(action))
+        if keys.QUERY in self.env.action_keys:
+            td.set(keys.QUERY, torch.tensor(query))
+        return td

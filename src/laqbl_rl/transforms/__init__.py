@@ -1,0 +1,26 @@
+"""TorchRL transforms that turn any env with a labeling function into a belief taskable MDP (paper
+Section IV): :class:`EventDetector` -> a query transform (:class:`QueryTurns` or :class:`QueryAsAction`)
+-> :class:`BeliefProgression`.
+
+The env underneath must write ``labels`` (bool [B,P]: the propositions true in the current state).
+This package imports nothing from ``laqbl_rl.envs``, ``models`` or ``training``: other TorchRL
+projects can stack it on their own envs (see README, "Using the transforms on your own env").
+"""
+
+from .belief_progression import BeliefProgression
+from .event_detector import ACCURACY, BEGINNER, DETECTOR_KINDS, EXPERT, PERFECT, EventDetector
+from .labels import LabelingFunction
+from .query import QueryAsAction, QueryTurns
+
+__all__ = [
+    "EventDetector",
+    "QueryTurns",
+    "QueryAsAction",
+    "BeliefProgression",
+    "LabelingFunction",
+    "DETECTOR_KINDS",
+    "EXPERT",
+    "BEGINNER",
+    "ACCURACY",
+    "PERFECT",
+]

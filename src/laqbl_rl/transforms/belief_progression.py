@@ -1,0 +1,225 @@
+"""``BeliefProgression``: the belief over possible LTLs as a TorchRL transform (paper Section IV.A,
+Eq. 2; reward R_b of Eq. 3 with the bonus r~ of Section V.B.1).
+
+It keeps, per environment, one :class:`laqbl_rl.belief.EpisodeBelief` (the belief, the hidden truth
+progression and the reward semantics, which live there and only there) and writes:
+
+=========================  ==================  =========================================================
+key                        shape / dtype       meaning
+=========================  ==================  =========================================================
+``belief_tokens``          [B,K,N] int16       the K support formulas as graphs (``laqbl_rl.graphs``)
+``belief_parents``         [B,K,N] int16
+``belief_edge_types``      [B,K,N] int8
+``belief_weights``         [B,K] float32       b(psi) per slot, 0 on empty slots; sums to 1
+``belief_mask``            [B,K] bool          which slots hold a formula
+``reward``                 [B,1] float32       R_b + r~ on the terminating step (added to the base's)
+``terminated``, ``done``   [B,1] bool          OR-ed with the belief being decided
+``success``                [B] bool            the episode ended with psi_truth = true
+``completed_uncertain``    [B] bool            it ended with a belief branch completing the uncertain disjunct
+``truth_uncertain``        [B] bool            the truth completed it (r~ paid)
+``pruned_mass``            [B] float32         belief mass dropped by the K cap this episode
+=========================  ==================  =========================================================
+
+Inputs: ``evidence`` (what reaches the belief, from a query transform), falling back to
+``detector_output`` (queried every step) and then to ``labels`` (a perfect detector); ``queried``
+(default: every step) and ``labels`` for the truth progression.
+
+Variants: ``most_likely=False`` is LAQBL's belief; ``most_likely=True`` is the LTL2Action baseline
+(the support is the single most likely progression; K = 1 slot is written).
+
+The tasks come from ``task_sampler`` (a :data:`laqbl_rl.ltl.samplers.TaskSampler`) with this transform's
+own seeded :class:`random.Random`. The per-env state round-trips through ``state_dict()``.
+"""
+
+from __future__ import annotations
+
+import random
+from typing import Sequence
+
+import torch
+from torchrl.data import Binary, Bounded, Composite, Unbounded
+from torchrl.envs.transforms import Transform
+
+from .. import keys
+from ..belief import DEFAULT_MAX_SUPPORT, EMPTY, EpisodeBelief
+from ..graphs import FormulaGraphEncoder
+from ..ltl import progress
+from ..ltl.samplers import GridTaskSampler, TaskSampler
+from ._util import reset_mask
+
+__all__ = ["BeliefProgression"]
+
+_BOOL_OUT = (keys.SUCCESS, keys.COMPLETED_UNCERTAIN, keys.TRUTH_UNCERTAIN)
+
+
+class BeliefProgression(Transform):
+    """Belief over possible LTLs, truth progression, reward and termination (module docstring).
+
+    Args:
+        propositions: the env's proposition names (columns of ``labels``).
+        task_sampler: draws a :class:`~laqbl_rl.ltl.samplers.Task` per episode (default: the paper's grid tasks).
+        bonus: r~ (paper 0.4).
+        max_support: K, the belief's support cap (default 8).
+        max_nodes: N, the node cap of one formula graph (default 64).
+        most_likely: the LTL2Action baseline's most-likely progression instead of the belief.
+        seed: seed of the task draws and of most-likely tie breaks.
+    """
+
+    def __init__(self, propositions: Sequence[str], task_sampler: TaskSampler | None = None, bonus: float = 0.4,
+                 max_support: int = DEFAULT_MAX_SUPPORT, max_nodes: int = 64, most_likely: bool = False,
+                 seed: int | None = None):
+        super().__init__(in_keys=[keys.EVIDENCE, keys.LABELS], out_keys=[keys.BELIEF_WEIGHTS])
+        if max_support < 1:
+            raise ValueError(f"max_support (K) must be >= 1, got {max_support}")
+        self.propositions = tuple(propositions)
+        self.task_sampler = task_sampler or GridTaskSampler()
+        self.bonus = float(bonus)
+        self.most_likely = bool(most_likely)
+        self.slots = 1 if most_likely else int(max_support)
+        self.max_support = int(max_support)
+        self.encoder = FormulaGraphEncoder(self.propositions, max_nodes=max_nodes)
+        self.max_nodes = max_nodes
+        self.rng = random.Random(0 if seed is None else int(seed))
+        self._sigma = [frozenset((p,)) for p in self.propositions] + [EMPTY]  # sigma^p per column of O
+        self.episodes: list[EpisodeBelief] = []
+        self._stable: list[bool] = []  # belief and truth unchanged by null progression
+        self._buffers: dict[str, torch.Tensor] = {}
+
+    # -- state per env -----------------------------------------------------------------------------
+    def _allocate(self, b: int) -> None:
+        k, n = self.slots, self.max_nodes
+        self._buffers = {
+            keys.BELIEF_TOKENS: torch.zeros(b, k, n, dtype=torch.int16),
+            keys.BELIEF_PARENTS: torch.full((b, k, n), -1, dtype=torch.int16),
+            keys.BELIEF_EDGE_TYPES: torch.zeros(b, k, n, dtype=torch.int8),
+            keys.BELIEF_WEIGHTS: torch.zeros(b, k),
+            keys.BELIEF_MASK: torch.zeros(b, k, dtype=torch.bool),
+        }
+        self._pruned = torch.zeros(b)
+        self.episodes = [None] * b  # type: ignore[list-item]
+        self._stable = [False] * b
+
+    def _encode_row(self, i: int) -> None:
+        """Write env i's belief into the buffers (slots sorted by decreasing belief)."""
+        buf = self._buffers
+        tok, par, edg = buf[keys.BELIEF_TOKENS][i], buf[keys.BELIEF_PARENTS][i], buf[keys.BELIEF_EDGE_TYPES][i]
+        weights = buf[keys.BELIEF_WEIGHTS][i]
+        mask = buf[keys.BELIEF_MASK][i]
+        belief = self.episodes[i].belief
+        items = sorted(belief.formulas().items(), key=lambda t: -t[1])  # merge branches sharing psi
+        tok.zero_()
+        par.fill_(-1)
+        edg.zero_()
+        weights.zero_()
+        mask.zero_()
+        for s, (f, w) in enumerate(items[: self.slots]):
+            self.encoder.encode_into(f, tok[s], par[s], edg[s])
+            weights[s] = w
+            mask[s] = True
+        self._pruned[i] = belief.pruned_mass
+
+    def _write(self, td) -> None:
+        for k, v in self._buffers.items():
+            td.set(k, v.clone())
+        td.set(keys.PRUNED_MASS, self._pruned.clone())
+
+    # -- TorchRL hooks -----------------------------------------------------------------------------
+    def _reset(self, tensordict, tensordict_reset):
+        b = tensordict_reset.batch_size[0]
+        if len(self.episodes) != b:
+            self._allocate(b)
+        mask = reset_mask(tensordict, b)
+        for i in mask.nonzero().squeeze(-1).tolist():
+            task = self.task_sampler(self.rng)
+            self.encoder.vocabulary.check(task.formula)
+            self.episodes[i] = EpisodeBelief(task, self.bonus, self.max_support, self.most_likely)
+            self._stable[i] = False
+            self._encode_row(i)
+        self._write(tensordict_reset)
+        z = torch.zeros(b, dtype=torch.bool)
+        for k in _BOOL_OUT:
+            tensordict_reset.set(k, z.clone())
+        return tensordict_reset
+
+    def _step(self, tensordict, next_tensordict):
+        labels = next_tensordict.get(keys.LABELS)
+        b, n_props = labels.shape
+        evidence = next_tensordict.get(keys.EVIDENCE, None)
+        if evidence is None:
+            evidence = next_tensordict.get(keys.DETECTOR_OUTPUT, None)
+        if evidence is None:  # no detector in the stack: the labeling function itself
+            evidence = torch.cat([labels.float(), (~labels.any(-1, keepdim=True)).float()], -1)
+        queried = next_tensordict.get(keys.QUERIED, None)
+        if queried is None:
+            queried = torch.ones(b, dtype=torch.bool)
+        is_null = evidence[:, n_props] >= 1.0
+        stable = torch.tensor(self._stable, dtype=torch.bool)
+        todo = (~(is_null & stable)).nonzero().squeeze(-1).tolist()
+
+        term = [False] * b
+        reward = [0.0] * b
+        flags = {k: [False] * b for k in _BOOL_OUT}
+        if todo:
+            ev_rows = evidence[todo].tolist()
+            truth_rows = (labels[todo] & queried[todo].unsqueeze(-1)).tolist()
+            sigma, props = self._sigma, self.propositions
+            for j, i in enumerate(todo):
+                row = ev_rows[j]
+                ev = [(sigma[c], o) for c, o in enumerate(row) if o > 0.0]
+                truth = frozenset(props[c] for c, t in enumerate(truth_rows[j]) if t)
+                ep = self.episodes[i]
+                out = ep.step(ev, truth, self.rng)
+                if out.changed:
+                    self._encode_row(i)
+                # a null step that changed nothing: skip this env on null steps until evidence arrives
+                self._stable[i] = (len(ev) == 1 and ev[0][0] is EMPTY and not out.changed and not truth
+                                   and progress(ep.truth, EMPTY) is ep.truth
+                                   and progress(ep.truth_u, EMPTY) is ep.truth_u)
+                if out.terminated:
+                    term[i] = True
+                    reward[i] = out.reward
+                    flags[keys.SUCCESS][i] = out.success
+                    flags[keys.COMPLETED_UNCERTAIN][i] = out.completed_uncertain
+                    flags[keys.TRUTH_UNCERTAIN][i] = out.truth_uncertain
+        self._write(next_tensordict)
+        term_t = torch.tensor(term).unsqueeze(-1)
+        r = next_tensordict.get(keys.REWARD, None)
+        r_belief = torch.tensor(reward, dtype=torch.float32).unsqueeze(-1)
+        next_tensordict.set(keys.REWARD, r_belief if r is None else r + r_belief)
+        next_tensordict.set(keys.TERMINATED, next_tensordict.get(keys.TERMINATED) | term_t)
+        next_tensordict.set(keys.DONE, next_tensordict.get(keys.DONE) | term_t)
+        for k in _BOOL_OUT:
+            next_tensordict.set(k, torch.tensor(flags[k]))
+        return next_tensordict
+
+    # -- specs -------------------------------------------------------------------------------------
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        shape = observation_spec.shape
+        k, n = self.slots, self.max_nodes
+        vocab = len(self.propositions) + 10
+        observation_spec[keys.BELIEF_TOKENS] = Bounded(0, vocab - 1, shape=(*shape, k, n), dtype=torch.int16)
+        observation_spec[keys.BELIEF_PARENTS] = Bounded(-1, n - 1, shape=(*shape, k, n), dtype=torch.int16)
+        observation_spec[keys.BELIEF_EDGE_TYPES] = Bounded(0, 3, shape=(*shape, k, n), dtype=torch.int8)
+        observation_spec[keys.BELIEF_WEIGHTS] = Bounded(0.0, 1.0, shape=(*shape, k), dtype=torch.float32)
+        observation_spec[keys.BELIEF_MASK] = Binary(n=None, shape=(*shape, k), dtype=torch.bool)
+        observation_spec[keys.PRUNED_MASS] = Bounded(0.0, 1.0, shape=shape, dtype=torch.float32)
+        for key in _BOOL_OUT:
+            observation_spec[key] = Binary(n=None, shape=shape, dtype=torch.bool)
+        return observation_spec
+
+    # -- persistence -------------------------------------------------------------------------------
+    def get_extra_state(self):
+        return {
+            "episodes": [None if e is None else e.to_state() for e in self.episodes],
+            "rng": self.rng.getstate(),
+            "buffers": self._buffers,
+            "pruned": getattr(self, "_pruned", None),
+        }
+
+    def set_extra_state(self, state):
+        self.episodes = [None if s is None else EpisodeBelief.from_state(s) for s in state["episodes"]]
+        self._stable = [False] * len(self.episodes)
+        self.rng.setstate(state["rng"])
+        self._buffers = {k: v.clone() for k, v in state["buffers"].items()}
+        if state["pruned"] is not None:
+            self._pruned = state["pruned"].clone()

@@ -1,0 +1,204 @@
+"""Query transforms: who decides when the event detector is queried (paper Section IV.B, BTMDP's
+product action A_b = A_a x A_q; Section V.B.3 for the baselines and the query failure).
+
+=====================  ==================================================================================
+transform              behaviour
+=====================  ==================================================================================
+``QueryTurns``         LAQBL: steps alternate between a *move step* (phase 0: the action policy's move
+                       reaches the base env) and a *query step* (phase 1: the agent stays, and the
+                       query policy's ``query`` in {0, 1} decides whether O reaches the belief). Each
+                       consumes one env step. Adds the ``query`` action and the ``phase`` observation.
+``QueryTurns(query_policy=False)``
+                       the *belief + regular query* baseline: the same turns, every query step queries;
+                       no ``query`` action.
+``QueryAsAction``      the *query action* baseline: one action space with the moves plus one "query"
+                       action (the last index); a query consumes a step and the agent stays.
+=====================  ==================================================================================
+
+All of them write ``evidence`` (float [B,P+1]): the detector output O when the detector was queried,
+the null proposition (O({}) = 1) otherwise; and ``queried`` (bool [B]), which the truth progression
+uses. **Query failure** (Section V.B.3): with probability ``query_failure_prob`` (paper 0.1; 0
+disables it) a query on a cell with no event ends the episode (``terminated``), and nothing reaches the
+belief, so the reward is 0. They count ``query_count``, ``empty_query_count`` (queries on cells with no
+event), ``empty_visit_count`` (move steps that end on a cell with no event: the paper's NEs) and flag
+``query_failed``.
+
+**Staying put.** On query steps the base env must not move the agent: these transforms replace the move
+with ``noop_action`` on its way to the base env (the grid env's action 4, *stay*), while the tensordict
+keeps what the policy wrote. The moves exposed to the policy are ``0..n_moves-1``. For an env with no
+no-op action, pass ``noop_action=None`` and ``n_moves=None``: the base env then receives the action
+policy's output on query steps too (the env keeps moving), which is the best a wrapper can do.
+
+These transforms are stateless: everything they need is in the tensordict, so they are correct under
+partial resets and need nothing in ``state_dict`` but their generator.
+"""
+
+from __future__ import annotations
+
+import torch
+from torchrl.data import Binary, Categorical, Composite, Unbounded
+from torchrl.envs.transforms import Transform
+
+from .. import keys
+
+__all__ = ["QueryTurns", "QueryAsAction"]
+
+_QUERY_REQUESTED = "_query_requested"  # private: set by QueryAsAction's inverse for its _step
+_COUNTERS = (keys.QUERY_COUNT, keys.EMPTY_QUERY_COUNT, keys.EMPTY_VISIT_COUNT)
+
+
+class _QueryBase(Transform):
+    """Shared mechanics: evidence, failure, counters, specs."""
+
+    def __init__(self, *, n_moves: int | None, noop_action: int | None, query_failure_prob: float,
+                 seed: int | None):
+        super().__init__(in_keys=[keys.DETECTOR_OUTPUT, keys.LABELS], out_keys=[keys.EVIDENCE, keys.QUERIED])
+        q = float(query_failure_prob)
+        if not 0.0 <= q <= 1.0:
+            raise ValueError(f"query_failure_prob must be in [0, 1], got {query_failure_prob}")
+        if (n_moves is None) != (noop_action is None):
+            raise ValueError("pass both n_moves and noop_action (an env with a no-op), or neither")
+        if n_moves is not None and n_moves < 1:
+            raise ValueError(f"n_moves must be >= 1, got {n_moves}")
+        self.n_moves = n_moves
+        self.noop_action = noop_action
+        self.query_failure_prob = q
+        self.generator = torch.Generator().manual_seed(0 if seed is None else int(seed))
+
+    # -- shared step logic -------------------------------------------------------------------------
+    def _finish_step(self, td, next_td, queried: torch.Tensor, moved: torch.Tensor):
+        labels = next_td.get(keys.LABELS)
+        out = next_td.get(keys.DETECTOR_OUTPUT)
+        empty = ~labels.any(-1)
+        b = labels.shape[0]
+        if self.query_failure_prob > 0:
+            fail = queried & empty & (torch.rand(b, generator=self.generator) < self.query_failure_prob)
+        else:
+            fail = torch.zeros(b, dtype=torch.bool)
+        ok = queried & ~fail
+        null = torch.zeros_like(out)
+        null[:, -1] = 1.0
+        next_td.set(keys.EVIDENCE, torch.where(ok.unsqueeze(-1), out, null))
+        next_td.set(keys.QUERIED, ok)
+        next_td.set(keys.QUERY_FAILED, fail)
+        next_td.set(keys.QUERY_COUNT, td.get(keys.QUERY_COUNT) + queried.long())
+        next_td.set(keys.EMPTY_QUERY_COUNT, td.get(keys.EMPTY_QUERY_COUNT) + (queried & empty).long())
+        next_td.set(keys.EMPTY_VISIT_COUNT, td.get(keys.EMPTY_VISIT_COUNT) + (moved & empty).long())
+        if fail.any():
+            f = fail.unsqueeze(-1)
+            next_td.set(keys.TERMINATED, next_td.get(keys.TERMINATED) | f)
+            next_td.set(keys.DONE, next_td.get(keys.DONE) | f)
+        return next_td
+
+    def _reset(self, tensordict, tensordict_reset):
+        labels = tensordict_reset.get(keys.LABELS)
+        b, p = labels.shape
+        null = torch.zeros(b, p + 1)
+        null[:, -1] = 1.0
+        tensordict_reset.set(keys.EVIDENCE, null)
+        tensordict_reset.set(keys.QUERIED, torch.zeros(b, dtype=torch.bool))
+        tensordict_reset.set(keys.QUERY_FAILED, torch.zeros(b, dtype=torch.bool))
+        for k in _COUNTERS:
+            tensordict_reset.set(k, torch.zeros(b, dtype=torch.long))
+        return tensordict_reset
+
+    def _replace_action(self, td, replace: torch.Tensor):
+        if self.noop_action is not None and replace.any():
+            action = td.get(keys.ACTION)
+            td.set(keys.ACTION, torch.where(replace, torch.full_like(action, self.noop_action), action))
+        return td
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        shape = observation_spec.shape
+        n = observation_spec[keys.LABELS].shape[-1] + 1
+        observation_spec[keys.EVIDENCE] = Unbounded(shape=(*shape, n), dtype=torch.float32)
+        observation_spec[keys.QUERIED] = Binary(n=None, shape=shape, dtype=torch.bool)
+        observation_spec[keys.QUERY_FAILED] = Binary(n=None, shape=shape, dtype=torch.bool)
+        for k in _COUNTERS:
+            observation_spec[k] = Unbounded(shape=shape, dtype=torch.int64)
+        return observation_spec
+
+    def get_extra_state(self):
+        return {"generator": self.generator.get_state()}
+
+    def set_extra_state(self, state):
+        self.generator.set_state(state["generator"])
+
+
+class QueryTurns(_QueryBase):
+    """Alternating move / query steps (LAQBL), or with ``query_policy=False`` the regular-query baseline.
+
+    Args:
+        n_moves: moves exposed to the action policy (grid: 4); ``None`` keeps the base env's action spec.
+        noop_action: the base env's action that leaves the agent in place (grid: 4, *stay*).
+        query_failure_prob: probability that a query on an empty cell ends the episode (paper 0.1).
+        query_policy: ``True`` adds the ``query`` action; ``False`` queries on every query step.
+        seed: seed of the failure draws.
+    """
+
+    def __init__(self, n_moves: int | None = 4, noop_action: int | None = 4, query_failure_prob: float = 0.0,
+                 query_policy: bool = True, seed: int | None = None):
+        super().__init__(n_moves=n_moves, noop_action=noop_action, query_failure_prob=query_failure_prob,
+                         seed=seed)
+        self.query_policy = query_policy
+
+    def _inv_call(self, tensordict):
+        return self._replace_action(tensordict, tensordict.get(keys.PHASE) == 1)
+
+    def _step(self, tensordict, next_tensordict):
+        phase = tensordict.get(keys.PHASE)
+        on_query = phase == 1
+        if self.query_policy:
+            queried = on_query & (tensordict.get(keys.QUERY) == 1)
+        else:
+            queried = on_query
+        next_tensordict.set(keys.PHASE, 1 - phase)
+        return self._finish_step(tensordict, next_tensordict, queried, moved=~on_query)
+
+    def _reset(self, tensordict, tensordict_reset):
+        tensordict_reset = super()._reset(tensordict, tensordict_reset)
+        b = tensordict_reset.get(keys.LABELS).shape[0]
+        tensordict_reset.set(keys.PHASE, torch.zeros(b, dtype=torch.long))
+        return tensordict_reset
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        observation_spec = super().transform_observation_spec(observation_spec)
+        observation_spec[keys.PHASE] = Categorical(2, shape=observation_spec.shape, dtype=torch.int64)
+        return observation_spec
+
+    def transform_action_spec(self, action_spec: Composite) -> Composite:
+        shape = action_spec.shape
+        if self.n_moves is not None:
+            action_spec[keys.ACTION] = Categorical(self.n_moves, shape=shape, dtype=torch.int64)
+        if self.query_policy:
+            action_spec[keys.QUERY] = Categorical(2, shape=shape, dtype=torch.int64)
+        return action_spec
+
+
+class QueryAsAction(_QueryBase):
+    """The *query action* baseline: action ``n_moves`` means "query"; the agent stays for that step.
+
+    Args:
+        n_moves: the moves of the base env (grid: 4); the exposed action space has ``n_moves + 1``.
+        noop_action: what the base env receives for a query (grid: 4, *stay*).
+        query_failure_prob, seed: as :class:`QueryTurns`.
+    """
+
+    def __init__(self, n_moves: int = 4, noop_action: int = 4, query_failure_prob: float = 0.0,
+                 seed: int | None = None):
+        super().__init__(n_moves=n_moves, noop_action=noop_action, query_failure_prob=query_failure_prob,
+                         seed=seed)
+
+    def _inv_call(self, tensordict):
+        queried = tensordict.get(keys.ACTION) == self.n_moves
+        # remember the decision for _step, which sees the data after the action was replaced
+        tensordict.set(_QUERY_REQUESTED, queried)
+        return self._replace_action(tensordict, queried)
+
+    def _step(self, tensordict, next_tensordict):
+        queried = tensordict.get(_QUERY_REQUESTED)
+        return self._finish_step(tensordict, next_tensordict, queried, moved=~queried)
+
+    def transform_action_spec(self, action_spec: Composite) -> Composite:
+        action_spec[keys.ACTION] = Categorical(self.n_moves + 1, shape=action_spec.shape, dtype=torch.int64)
+        return action_spec

@@ -1,0 +1,276 @@
+"""laqbl_rl.models: R-GCN encoder, belief-LTL embedding (paper Eq. 4), CNNs and the TorchRL policies."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from laqbl_rl import keys
+from laqbl_rl.graphs import FormulaGraphEncoder, to_pyg_batch
+from laqbl_rl.ltl import parse
+from laqbl_rl.models import (
+    BeliefLTLEmbedding,
+    GridCNN,
+    ImageCNN,
+    RGCNRootEncoder,
+    make_actor_critic,
+    make_laqbl_policies,
+    unique_graphs,
+)
+
+PROPS = tuple("abcdefghijkl")
+ENC = FormulaGraphEncoder(PROPS, max_nodes=64)
+VOCAB = ENC.vocabulary.size
+FORMULAS = [parse(s) for s in (
+    "F(a & F b) | F(c & F d)", "F b | F(c & F d)", "F(a & F b) | F d", "F d", "F b", "!a U b",
+    "!e U (f & F g)", "F(h & F(i & F j)) | F k", "G !l & F a", "X a", "true", "(!a U b) & F(c | d)",
+)]  # fmt: skip
+POOL = ENC.encode_batch(FORMULAS)  # 3 x [12, 64]
+
+
+def fake_beliefs(lead, k=4, seed=0, n_formulas=len(FORMULAS)):
+    """Belief tensors as BeliefProgression writes them (keys.py shapes/dtypes), slots filled from
+    the front, formulas drawn (with heavy repetition) from the first ``n_formulas`` of FORMULAS."""
+    g = torch.Generator().manual_seed(seed)
+    idx = torch.randint(0, n_formulas, (*lead, k), generator=g)
+    filled = torch.randint(1, k + 1, (*lead, 1), generator=g)
+    mask = torch.arange(k).expand(*lead, k) < filled
+    tokens, parents, edge_types = (t[idx].clone() for t in POOL)
+    tokens[~mask], parents[~mask], edge_types[~mask] = 0, -1, 0
+    weights = torch.rand(*lead, k, generator=g) * mask
+    weights = weights / weights.sum(-1, keepdim=True)
+    return tokens, parents, edge_types, weights.float(), mask
+
+
+def naive_embedding(emb, tokens, parents, edge_types, weights, mask):
+    """Eq. (4) slot by slot: one R-GCN pass per (sample, slot), no deduplication."""
+    k, n = weights.shape[-1], tokens.shape[-1]
+    t, p, e = (x.reshape(-1, k, n) for x in (tokens, parents, edge_types))
+    w, m = weights.reshape(-1, k), mask.reshape(-1, k)
+    out = []
+    for s in range(w.shape[0]):
+        acc = torch.zeros(emb.gnn.out_features)
+        for j in range(k):
+            if m[s, j]:
+                acc = acc + w[s, j] * emb.gnn(to_pyg_batch(t[s, j][None], p[s, j][None], e[s, j][None]))[0]
+        out.append(emb.readout(acc))
+    return torch.stack(out).reshape(*weights.shape[:-1], -1)
+
+
+def fake_td(lead, state="grid", k=4, seed=0):
+    tokens, parents, edge_types, weights, mask = fake_beliefs(lead, k=k, seed=seed)
+    if state == "grid":
+        obs = (torch.rand(*lead, 13, 7, 7) < 0.1).float()
+    else:
+        obs = torch.randint(0, 256, (*lead, 3, 60, 80), dtype=torch.uint8)
+    return TensorDict({
+        keys.OBSERVATION: obs, keys.BELIEF_TOKENS: tokens, keys.BELIEF_PARENTS: parents,
+        keys.BELIEF_EDGE_TYPES: edge_types, keys.BELIEF_WEIGHTS: weights, keys.BELIEF_MASK: mask,
+        keys.PHASE: torch.randint(0, 2, lead),
+    }, batch_size=lead)  # fmt: skip
+
+
+@pytest.fixture
+def emb():
+    torch.manual_seed(0)
+    return BeliefLTLEmbedding(VOCAB)
+
+
+# -- R-GCN and belief embedding ----------------------------------------------------------------------
+
+
+def test_rgcn_root_features_do_not_depend_on_the_batch():
+    torch.manual_seed(0)
+    gnn = RGCNRootEncoder(VOCAB)
+    together = gnn(to_pyg_batch(*POOL))
+    assert together.shape == (len(FORMULAS), 32)
+    alone = torch.cat([gnn(to_pyg_batch(*(t[i : i + 1] for t in POOL))) for i in range(len(FORMULAS))])
+    torch.testing.assert_close(together, alone, atol=1e-6, rtol=1e-5)
+    assert together.abs().max() <= 1.0  # tanh output
+    assert not torch.allclose(together[0], together[1])
+
+
+def test_unique_graphs_reconstructs_rows():
+    tokens, parents, edge_types, _, mask = fake_beliefs((16,), k=4)
+    rows = [x.reshape(-1, 64)[mask.reshape(-1)] for x in (tokens, parents, edge_types)]
+    u_tok, u_par, u_et, inverse = unique_graphs(*rows)
+    n = u_tok.shape[1]
+    assert u_tok.shape[0] == len({tuple(r.tolist()) for r in rows[0]}) <= len(FORMULAS)
+    for full, uniq in zip(rows, (u_tok, u_par, u_et)):
+        assert torch.equal(uniq[inverse], full[:, :n].long())
+        assert bool((full[:, n:] == full[:1, n:]).all())  # the cut columns are padding only
+
+
+@pytest.mark.parametrize("lead", [(5,), (3, 4)])
+def test_embedding_shapes_and_leading_dims(emb, lead):
+    beliefs = fake_beliefs(lead, k=4)
+    e_b = emb(*beliefs)
+    assert e_b.shape == (*lead, 32) and e_b.dtype == torch.float32
+    flat = emb(*(x.reshape(-1, *x.shape[len(lead) :]) for x in beliefs))
+    torch.testing.assert_close(e_b.reshape(-1, 32), flat)
+
+
+@pytest.mark.parametrize("lead", [(7,), (2, 5)])
+def test_dedup_equals_naive_per_slot_loop_values_and_gradients(emb, lead):
+    beliefs = fake_beliefs(lead, k=8, seed=1)
+    calls = []
+    hook = emb.gnn.register_forward_hook(lambda m, args, out: calls.append(out.shape[0]))
+    fast = emb(*beliefs)
+    hook.remove()
+    slots = int(beliefs[-1].sum())
+    assert calls == [len({tuple(r.tolist()) for r in beliefs[0][beliefs[-1]]})] and calls[0] < slots
+    torch.testing.assert_close(fast, naive_embedding(emb, *beliefs), atol=1e-5, rtol=1e-5)
+    grads = []
+    for fn in (emb, lambda *b: naive_embedding(emb, *b)):
+        emb.zero_grad()
+        (fn(*beliefs) ** 2).sum().backward()
+        grads.append([p.grad.clone() for p in emb.parameters()])
+    for g_fast, g_naive in zip(*grads):
+        torch.testing.assert_close(g_fast, g_naive, atol=1e-4, rtol=1e-4)
+
+
+def test_single_formula_at_weight_one_is_ltl2action_embedding(emb):
+    k = 4
+    tokens = torch.zeros(len(FORMULAS), k, 64, dtype=torch.int16)
+    parents = torch.full_like(tokens, -1)
+    edge_types = torch.zeros(len(FORMULAS), k, 64, dtype=torch.int8)
+    slot = 2  # any slot; the others hold junk and are masked out
+    tokens[:, slot], parents[:, slot], edge_types[:, slot] = POOL
+    tokens[:, 0] = 13
+    weights = torch.zeros(len(FORMULAS), k)
+    weights[:, slot], weights[:, 0] = 1.0, 5.0
+    mask = torch.zeros(len(FORMULAS), k, dtype=torch.bool)
+    mask[:, slot] = True
+    expected = emb.readout(emb.gnn(to_pyg_batch(*POOL)))  # f(x_psi)
+    torch.testing.assert_close(emb(tokens, parents, edge_types, weights, mask), expected)
+
+
+def test_embedding_is_affine_average_of_formula_embeddings(emb):
+    tokens, parents, edge_types, weights, mask = fake_beliefs((6,), k=4, seed=3)
+    per_formula = {tuple(r.tolist()): emb.readout(emb.gnn(to_pyg_batch(r[None], p[None], e[None])))[0]
+                   for r, p, e in zip(tokens[mask], parents[mask], edge_types[mask])}  # fmt: skip
+    e_b = emb(tokens, parents, edge_types, weights, mask)
+    for s in range(6):
+        want = sum(w * per_formula[tuple(t.tolist())] for t, w, m in zip(tokens[s], weights[s], mask[s]) if m)
+        torch.testing.assert_close(e_b[s], want, atol=1e-5, rtol=1e-5)  # sum b = 1 and f affine
+
+
+def test_permuting_slots_does_not_change_embedding(emb):
+    beliefs = fake_beliefs((3, 4), k=6, seed=4)
+    perm = torch.randperm(6, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(emb(*(x[:, :, perm] for x in beliefs)), emb(*beliefs), atol=1e-6, rtol=1e-5)
+
+
+def test_masked_slots_are_ignored(emb):
+    tokens, parents, edge_types, weights, mask = fake_beliefs((8,), k=5, seed=5)
+    ref = emb(tokens, parents, edge_types, weights, mask)
+    g = torch.Generator().manual_seed(1)
+    t2, p2, e2, w2 = tokens.clone(), parents.clone(), edge_types.clone(), weights.clone()
+    t2[~mask] = torch.randint(0, 200, t2[~mask].shape, generator=g, dtype=torch.int16)  # junk
+    p2[~mask] = torch.randint(-1, 64, p2[~mask].shape, generator=g, dtype=torch.int16)
+    e2[~mask] = 7
+    w2[~mask] = 3.0
+    torch.testing.assert_close(emb(t2, p2, e2, w2, mask), ref)
+
+
+def test_empty_belief_gives_readout_of_zero(emb):
+    tokens, parents, edge_types, weights, mask = fake_beliefs((2, 3), k=4)
+    mask = torch.zeros_like(mask)
+    out = emb(tokens, parents, edge_types, weights, mask)
+    torch.testing.assert_close(out, emb.readout.bias.expand(2, 3, 32))
+    with pytest.raises(ValueError):
+        emb(tokens, parents, edge_types, weights[..., :3], mask[..., :3])
+
+
+# -- CNNs -------------------------------------------------------------------------------------------
+
+
+def test_grid_cnn_shapes():
+    cnn = GridCNN()
+    assert cnn.out_features == 1024
+    assert cnn(torch.rand(5, 13, 7, 7)).shape == (5, 1024)
+    x = torch.rand(2, 3, 13, 7, 7)
+    torch.testing.assert_close(cnn(x), cnn(x.reshape(6, 13, 7, 7)).reshape(2, 3, 1024))
+    with pytest.raises(ValueError):
+        cnn(torch.rand(5, 7, 7, 13))  # channels last
+
+
+def test_image_cnn_uint8_scaling_and_shape():
+    cnn = ImageCNN()
+    assert cnn.out_features == 64 * 4 * 6
+    img = torch.randint(0, 256, (2, 3, 3, 60, 80), dtype=torch.uint8)
+    out = cnn(img)
+    assert out.shape == (2, 3, cnn.out_features)
+    torch.testing.assert_close(out, cnn(img.float() / 255.0))
+    assert ImageCNN(in_channels=1, height=84, width=84).out_features == 64 * 7 * 7
+
+
+# -- TorchRL actor-critic modules ----------------------------------------------------------------------
+
+
+def _ptrs(module):
+    return {p.data_ptr() for p in module.parameters()}
+
+
+@pytest.mark.parametrize("lead", [(6,), (2, 3)])
+def test_combined_policy_writes_both_action_keys(lead):
+    torch.manual_seed(0)
+    nets = make_laqbl_policies(VOCAB, n_moves=4, state="grid")
+    assert nets.action_keys == ["action", "query"]
+    td = nets.policy(fake_td(lead))
+    for key, n in (("action", 4), ("query", 2)):
+        assert td[key].shape == lead and td[key].dtype == torch.int64
+        assert bool(((td[key] >= 0) & (td[key] < n)).all())
+        assert td[f"{key}_log_prob"].shape == lead and bool((td[f"{key}_log_prob"] <= 0).all())
+        assert td[f"{key}_logits"].shape == (*lead, n)
+    assert nets.action_critic(td)["action_value"].shape == (*lead, 1)
+    assert nets.query_critic(td)["query_value"].shape == (*lead, 1)
+
+
+def test_policies_share_no_parameters_but_actor_and_critic_share_the_trunk():
+    nets = make_laqbl_policies(VOCAB)
+    a = _ptrs(nets.action_actor) | _ptrs(nets.action_critic)
+    q = _ptrs(nets.query_actor) | _ptrs(nets.query_critic)
+    assert a.isdisjoint(q)
+    trunk = nets.action_actor.module[0].module.trunk
+    assert _ptrs(trunk) == _ptrs(nets.action_actor) & _ptrs(nets.action_critic)
+    assert len(_ptrs(trunk)) == len(list(trunk.parameters())) > 0
+
+
+def test_gradient_reaches_the_rgcn_from_actor_and_critic():
+    torch.manual_seed(0)
+    actor, critic = make_actor_critic(GridCNN, VOCAB, 4, "action")
+    trunk = actor.module[0].module.trunk
+    conv = trunk.belief_embedding.gnn.conv
+    td = actor(fake_td((8,)))
+    td["action_log_prob"].sum().backward()
+    grads = [p.grad.abs().sum() for p in (*conv.parameters(), trunk.belief_embedding.gnn.embed.weight)]
+    assert all(g > 0 for g in grads)
+    actor.zero_grad()
+    critic(td)["action_value"].sum().backward()
+    assert conv.weight.grad.abs().sum() > 0
+
+
+def test_query_as_action_baseline_and_pipe_state():
+    nets = make_laqbl_policies(VOCAB, n_moves=4, state="pipe", query_as_action=True)
+    assert nets.query_actor is None and nets.action_keys == ["action"]
+    td = nets.policy(fake_td((3,), state="pipe"))
+    assert td["action_logits"].shape == (3, 5) and "query" not in td.keys()
+    assert td["action_log_prob"].shape == (3,)
+
+
+def test_ltl2action_init_and_ppo_loss_backward():
+    from torchrl.objectives import ClipPPOLoss
+
+    torch.manual_seed(0)
+    actor, critic = make_actor_critic(GridCNN, VOCAB, 4, "action")
+    head = actor.module[0].module.head
+    torch.testing.assert_close(head[0].weight.norm(dim=1), torch.ones(64))
+    assert bool((head[0].bias == 0).all())
+    with torch.no_grad():
+        td = actor(fake_td((2, 4)))
+    td["advantage"], td["value_target"] = torch.randn(2, 4, 1), torch.randn(2, 4, 1)
+    loss = ClipPPOLoss(actor, critic, entropy_coeff=0.01, critic_coeff=0.5)
+    loss.set_keys(value="action_value")
+    out = loss(td)
+    (out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]).backward()
+    assert actor.module[0].module.trunk.belief_embedding.gnn.conv.weight.grad is not None
