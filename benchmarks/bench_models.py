@@ -7,7 +7,7 @@ graphs, then an ``index_add`` with the belief weights) with
 * ``per-slot loop``: the naive reference, one R-GCN call per filled slot.
 
 Default batch: 256 samples x K=8 slots x N=64 nodes, 1..8 filled slots per sample, formulas drawn
-from ~30 distinct ones (grid tasks of Sec. V.B and their progressions), as in one PPO minibatch.
+from ~30 distinct ones (grid tasks of Sec. VI.B.1 and their progressions), as in one PPO minibatch.
 
     .venv/bin/python benchmarks/bench_models.py [--samples 256] [--k 8] [--unique 30] [--threads 2]
 """
@@ -78,7 +78,7 @@ def per_slot_loop(emb, tokens, parents, edge_types, weights, mask):
     return torch.stack(out)
 
 
-def time_fwd_bwd(fn, module, batch, repeats: int, warmup: int = 1) -> tuple[float, torch.Tensor]:
+def time_fwd_bwd(fn, module, batch, repeats: int, warmup: int = 3) -> tuple[float, torch.Tensor]:
     times = []
     for i in range(warmup + repeats):
         module.zero_grad()

@@ -27,11 +27,11 @@ FORMULAS = [parse(s) for s in (
 POOL = ENC.encode_batch(FORMULAS)  # 3 x [12, 64]
 
 
-def fake_beliefs(lead, k=4, seed=0, n_formulas=len(FORMULAS)):
+def fake_beliefs(lead, k=4, seed=0):
     """Belief tensors as BeliefProgression writes them (keys.py shapes/dtypes), slots filled from
-    the front, formulas drawn (with heavy repetition) from the first ``n_formulas`` of FORMULAS."""
+    the front, formulas drawn from FORMULAS (so they repeat heavily across samples and slots)."""
     g = torch.Generator().manual_seed(seed)
-    idx = torch.randint(0, n_formulas, (*lead, k), generator=g)
+    idx = torch.randint(0, len(FORMULAS), (*lead, k), generator=g)
     filled = torch.randint(1, k + 1, (*lead, 1), generator=g)
     mask = torch.arange(k).expand(*lead, k) < filled
     tokens, parents, edge_types = (t[idx].clone() for t in POOL)
@@ -254,7 +254,7 @@ def test_query_as_action_baseline_and_pipe_state():
     nets = make_laqbl_policies(VOCAB, n_moves=4, state="pipe", query_as_action=True)
     assert nets.query_actor is None and nets.action_keys == ["action"]
     td = nets.policy(fake_td((3,), state="pipe"))
-    assert td["action_logits"].shape == (3, 5) and "query" not in td.keys()
+    assert td["action_logits"].shape == (3, 5) and "query" not in td
     assert td["action_log_prob"].shape == (3,)
 
 

@@ -24,7 +24,7 @@ __all__ = ["evaluate", "main", "make_env"]
 
 def make_env(env: str, num_envs: int, method: str, seed: int, **options):
     if env == "grid":
-        from .envs.factory import make_grid_env
+        from .envs import make_grid_env
 
         return make_grid_env(num_envs, method, seed, **options)
     if env == "pipe":

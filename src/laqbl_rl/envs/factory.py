@@ -71,10 +71,8 @@ def make_grid_env(num_envs: int = 1, method: str = "ours", seed: int = 0, *, dep
         map_seed: seed of the map alone (evaluation uses the training map with fresh episode seeds).
     """
     _check_method(method)
-    base = GridLTLEnv(num_envs=num_envs, seed=seed if map_seed is None else map_seed, max_steps=max_steps,
-                      new_map_each_episode=new_map_each_episode)
-    if map_seed is not None:
-        base.set_seed(seed)  # keeps the map: only the episode draws follow `seed`
+    base = GridLTLEnv(num_envs=num_envs, seed=seed, max_steps=max_steps, new_map_each_episode=new_map_each_episode,
+                      map_seed=map_seed)
     props = GridLTLEnv.propositions
     if task_sampler is None or task_sampler == "grid":
         sampler = GridTaskSampler(depth=depth, others=props[2:])

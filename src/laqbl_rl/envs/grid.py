@@ -66,7 +66,9 @@ class GridLTLEnv(EnvBase):
                                    ``max_steps`` (default 200, the paper's episode length). Stepping on
                                    without a reset keeps counting (outside the spec's bound).
     Options                        ``num_envs`` (B), ``seed``, ``max_steps``, ``new_map_each_episode``,
-                                   ``device``.
+                                   ``device``, ``map_seed`` (draw the fixed map from this seed alone, so
+                                   that collector workers seeded differently, and evaluation with fresh
+                                   episode seeds, share the training map).
     =============================  =======================================================================
 
     **Maps.** Event locations are random per seed and fixed for the env's lifetime (the paper: "randomized
@@ -96,6 +98,7 @@ class GridLTLEnv(EnvBase):
 
     propositions = ("a", "b", "c", "d", "e", "f", "g", "h", "i", "j", "k", "l")
     uncertain_groups = (("a", "b"),)
+    toroidal = True  #: moves wrap round the borders
 
     def __init__(
         self,
@@ -104,6 +107,7 @@ class GridLTLEnv(EnvBase):
         max_steps: int = 200,
         new_map_each_episode: bool = False,
         device: torch.device | str = "cpu",
+        map_seed: int | None = None,
     ) -> None:
         if not _is_int(num_envs) or num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
@@ -112,12 +116,17 @@ class GridLTLEnv(EnvBase):
         if seed is not None and not _is_int(seed):
             raise TypeError(f"seed must be an int or None, got {seed!r}")
         num_envs, max_steps = int(num_envs), int(max_steps)
+        if map_seed is not None and (isinstance(map_seed, bool) or not isinstance(map_seed, int)):
+            raise TypeError(f"map_seed must be an int or None, got {map_seed!r}")
+        if map_seed is not None and new_map_each_episode:
+            raise ValueError("map_seed fixes one map; it cannot be combined with new_map_each_episode=True")
         if not isinstance(new_map_each_episode, bool):
             raise TypeError(f"new_map_each_episode must be a bool, got {new_map_each_episode!r}")
         super().__init__(device=torch.device(device), batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.max_steps = max_steps
         self.new_map_each_episode = new_map_each_episode
+        self.map_seed = map_seed
         self._build_tables()
         self._make_specs()
         self._arange = torch.arange(num_envs, device=self.device)
@@ -265,8 +274,13 @@ class GridLTLEnv(EnvBase):
         B = self.num_envs
         if self.new_map_each_episode:
             self.event_map = self._draw_maps(B)
-        else:
+        elif self.map_seed is None:
             self.event_map = self._draw_maps(1).expand(B, -1, -1).clone()
+        else:  # the map is a function of map_seed alone; `seed` drives only the episodes
+            episode_rng = self._rng
+            self._rng = torch.Generator(device="cpu").manual_seed(self.map_seed)
+            self.event_map = self._draw_maps(1).expand(B, -1, -1).clone()
+            self._rng = episode_rng
         self._event_obs = self._channels(self.event_map)
         self._group_truth = self._draw_truth(B)
         self._cell_labels = self._cell_labels_of(self.event_map, self._group_truth)

@@ -1,5 +1,9 @@
-"""Neural networks of LAQBL (paper Sec. IV): the belief-LTL embedding (Eq. 4), state encoders and
-the TorchRL actor-critic modules of the action and query policies.
+"""Neural networks of LAQBL (paper Sec. V, "Learning Action and Query policies Over Belief LTL"):
+the belief-LTL embedding (Eq. 4), state encoders and the TorchRL actor-critic modules of the action
+and query policies.
+
+Section numbers follow the paper's LaTeX source (I Introduction ... IV Problem formulation, V LAQBL,
+VI Experiments); equation numbers count its numbered equations (Eq. 4 = the belief-LTL embedding).
 
 >>> from laqbl_rl.models import make_laqbl_policies
 >>> nets = make_laqbl_policies(vocab_size=22, n_moves=4, state="grid")

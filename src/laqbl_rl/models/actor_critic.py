@@ -1,9 +1,9 @@
-"""TorchRL actor-critic modules of LAQBL (Sec. IV.A) with LTL2Action's heads (Sec. V.B).
+"""TorchRL actor-critic modules of LAQBL (Sec. V.A) with LTL2Action's heads (Sec. VI.B.2).
 
-One policy = ``pi(a | s, e_b)`` (Sec. III.B): a trunk ``concat(CNN(s), E_belief(Psi, b))``, an actor
+One policy = ``pi(a | s, e_b)`` (Sec. IV.B): a trunk ``concat(CNN(s), E_belief(Psi, b))``, an actor
 MLP 64-64-64 ReLU -> logits and a critic MLP 64-64 tanh -> 1. As in LTL2Action's ``ACModel``, the
 actor and critic of ONE policy share the trunk (the same module instance, so the same parameters).
-LAQBL has two such policies with their own embeddings ``E^a_belief`` and ``E^q_belief`` (Sec. IV.A:
+LAQBL has two such policies with their own embeddings ``E^a_belief`` and ``E^q_belief`` (Sec. V.A:
 "different functions ... of the same architecture for each policy"): :func:`make_laqbl_policies`
 builds them with no parameter in common.
 

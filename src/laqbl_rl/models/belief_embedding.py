@@ -1,4 +1,4 @@
-"""The belief-LTL embedding ``E_belief`` of the paper (Sec. IV.B, Eq. 4).
+"""The belief-LTL embedding ``E_belief`` (paper Sec. V.B "Graph Embedding of Belief LTL", Eq. 4).
 
     e_b = E_belief({(psi, b(psi)) | psi in Psi}) = f( sum_{psi in Psi} x_psi * b(psi) )
 

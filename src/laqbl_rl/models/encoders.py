@@ -1,12 +1,12 @@
 """Feature extractors: the formula-graph R-GCN and the state CNNs (LTL2Action's architectures).
 
 * :class:`RGCNRootEncoder` computes ``x_psi``, the root-node feature of a formula graph, of the
-  paper's Eq. (4) (Sec. IV.B: "the feature x_psi of the top node of each LTL graph is treated as the
+  paper's Eq. (4) (Sec. V.B: "the feature x_psi of the top node of each LTL graph is treated as the
   feature of the graph"). It is LTL2Action's "R-GCN 8x32 root, shared" encoder without its final
   ``Linear(32, 32)``, which is the readout ``f`` of :class:`~laqbl_rl.models.BeliefLTLEmbedding`.
-* :class:`GridCNN` is LTL2Action's image encoder for the 7x7x13 letter grid (Sec. V.A/V.B: "a 3-layer
-  CNN and ReLU activations"); :class:`ImageCNN` a small Nature-DQN-like encoder for the 80x60 RGB
-  camera of the piping-inspection task (Sec. V.C).
+* :class:`GridCNN` is LTL2Action's image encoder for the 7x7x13 letter grid (Sec. VI.A/VI.B.2:
+  "a 3-layer CNN and ReLU activations"); :class:`ImageCNN` a small Nature-DQN-like encoder for the
+  80x60 RGB camera of the piping-inspection task (Sec. VI.C).
 
 Every module here has an ``out_features`` attribute (the width of its output).
 """

@@ -1,0 +1,9 @@
+"""Two-loss PPO training of LAQBL's action and query policies (:func:`train`)."""
+
+from .advantage import decision_point_gae
+from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from .config import ConfigError, TrainConfig, from_dict, to_dict
+from .trainer import train
+
+__all__ = ["train", "TrainConfig", "from_dict", "to_dict", "ConfigError", "decision_point_gae",
+           "CheckpointError", "load_checkpoint", "save_checkpoint"]
