@@ -3,21 +3,39 @@ PY      := .venv/bin/python
 STAMP   := .venv/.installed
 ARGS    ?=
 
-.PHONY: setup test lint bench
+.PHONY: setup test smoke lint bench train-grid evaluate-grid clean
 setup: $(STAMP)
 
-# Re-installs only when pyproject.toml changed (the stamp is newer otherwise).
+# (Re)installs only when pyproject.toml changed: the stamp is newer otherwise.
+# torch==2.13.0 is pinned in pyproject.toml: pip takes the CPU build that lies on this machine's disk.
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+## tests, including the smoke trainings of every method (tests/test_smoke.py)
 test: setup
 	$(PY) -m pytest -q $(ARGS)
+
+## a few thousand frames of each method: losses finite, metrics logged, checkpoint written
+smoke: setup
+	$(PY) -m pytest -q tests/test_smoke.py $(ARGS)
 
 lint: setup
 	$(PY) -m ruff check src tests recipes benchmarks
 
+## throughput figures: LTL core, env stack, models, end-to-end training
 bench: setup
 	$(PY) benchmarks/bench_ltl.py
+	$(PY) benchmarks/bench_grid_env.py
+	$(PY) benchmarks/bench_stack.py
+	$(PY) benchmarks/bench_models.py
+	$(PY) benchmarks/bench_train.py
+
+## the main job: full default training of LAQBL ("ours") on the grid; logs and checkpoint under runs/
+train-grid: setup
+	$(PY) recipes/train_grid.py $(ARGS)
+
+clean:
+	rm -rf runs outputs .pytest_cache

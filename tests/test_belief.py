@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from laqbl_rl.belief import EMPTY, Belief, EpisodeBelief
-from laqbl_rl.ltl import FALSE, TRUE, parse, progress
+from laqbl_rl.ltl import FALSE, TRUE, parse
 from laqbl_rl.ltl.samplers import GridTaskSampler, Task
 
 PHI = "F (a & F b) | F (c & F d)"

@@ -274,3 +274,27 @@ def test_ltl2action_init_and_ppo_loss_backward():
     out = loss(td)
     (out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]).backward()
     assert actor.module[0].module.trunk.belief_embedding.gnn.conv.weight.grad is not None
+
+
+def test_fused_rgcn_equals_torch_geometric_rgcnconv():
+    """The default fused implementation computes what torch_geometric's RGCNConv computes (same params)."""
+    from laqbl_rl.graphs import FormulaGraphEncoder, to_pyg_batch
+    from laqbl_rl.ltl import parse
+    from laqbl_rl.models.encoders import RGCNRootEncoder
+
+    enc = FormulaGraphEncoder(tuple("abcdefghijkl"))
+    fs = [parse(s) for s in ("F(a & F b) | F(c & F d)", "!a U (b & X c)", "G d", "a", "X (e U !f)")]
+    graphs = to_pyg_batch(*enc.encode_batch(fs))
+    torch.manual_seed(0)
+    m = RGCNRootEncoder(22)
+    with torch.no_grad():
+        m.conv.bias.normal_()  # a non-zero bias, so that its handling is checked too
+    fused = m(graphs)
+    m.impl = "pyg"
+    reference = m(graphs)
+    assert torch.allclose(fused, reference, atol=1e-5)
+    fused.sum().backward()
+    g_fused = m.conv.weight.grad.clone()
+    m.zero_grad()
+    reference.sum().backward()
+    assert torch.allclose(g_fused, m.conv.weight.grad, atol=1e-5)

@@ -2,6 +2,7 @@
 BeliefProgression and LabelingFunction, on the grid world through ``make_grid_env`` and stacked on a
 gymnasium toy-text env."""
 
+import io
 from collections import deque
 
 import pytest
@@ -190,7 +191,7 @@ def test_expert_on_ab_cell(truth):
 def test_draws_are_independent_per_query():
     det = EventDetector(PROPS, seed=0)
     outs = [det.detect(_labels("a", 1), torch.tensor([0.95]))[0, 0].item() for _ in range(400)]
-    assert set(round(o, 4) for o in outs) == {0.95, 0.05}
+    assert {round(o, 4) for o in outs} == {0.95, 0.05}
 
 
 def test_beginner_on_ab_cell():
@@ -482,7 +483,7 @@ def _query_at_ab(method="ours", seed=0, **kw):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_belief_after_query_on_ab_cell(seed):
-    env, drv, nxt = _query_at_ab(seed=seed)
+    env, _drv, nxt = _query_at_ab(seed=seed)
     truth = PROPS[int(env.base_env.group_truth[0, 0])]
     assert nxt[keys.LABELS][0, PROPS.index(truth)]
     o = nxt[keys.DETECTOR_OUTPUT][0]
@@ -542,7 +543,7 @@ def test_no_reward_before_termination():
 
 
 def test_ltl2action_uses_one_slot():
-    env, drv, nxt = _query_at_ab("ltl2action", seed=2)
+    env, _drv, nxt = _query_at_ab("ltl2action", seed=2)
     assert nxt[keys.BELIEF_MASK].shape == (1, 1)
     o = nxt[keys.DETECTOR_OUTPUT][0]
     top = "a" if o[0] > o[1] else "b"
@@ -554,6 +555,28 @@ def test_ltl2action_uses_one_slot():
     assert roll[keys.BELIEF_MASK].all() and roll["next", keys.BELIEF_MASK].all()
     assert (roll["next", keys.BELIEF_WEIGHTS] == 1).all()
     assert roll["next", keys.QUERIED].any()
+
+
+def test_pruned_mass_stays_in_its_spec():
+    """K = 1 with the Beginner (0.5 / 0.5): every query on the ab cell that splits the belief drops half
+    of it. ``pruned_mass`` is declared Bounded(0, 1) ("belief mass dropped by the K cap this episode")."""
+    env = grid_env(1, seed=0, max_support=1, p_expert=0.0)
+    spec = env.observation_spec[keys.PRUNED_MASS]
+    drv = Driver(env)
+    drv.reset()
+    base = env.base_env
+    moves = path_to(base.event_map[0], base.agent_pos[0].tolist(), is_ab)
+    nxt = walk(drv, moves, query_last=True)
+    assert nxt[keys.PRUNED_MASS].item() == pytest.approx(0.5)
+    assert nxt[keys.BELIEF_MASK].sum() == 1
+    off = _to_empty_neighbour(drv)
+    back = {0: 2, 1: 3, 2: 0, 3: 1}[off]
+    for _ in range(3):  # step off the ab cell and back, query again
+        walk(drv, [off])
+        nxt = walk(drv, [back], query_last=True)
+        assert nxt[keys.QUERIED].all() and not nxt[keys.DONE].any()
+        assert spec.is_in(nxt[keys.PRUNED_MASS]), float(nxt[keys.PRUNED_MASS])
+        assert 0.0 < nxt[keys.PRUNED_MASS].item() <= 1.0
 
 
 # -- partial resets ----------------------------------------------------------------------------------------
@@ -611,17 +634,18 @@ def _random_steps(drv, n, g):
     return outs
 
 
-def test_state_dict_round_trip():
-    def build():  # long tasks and no query failure: nothing ends during the first 30 steps
-        return make_grid_env(4, "ours", seed=11, p_expert=0.5, depth=4, query_failure_prob=0.0)
+def _played_pair():
+    """Two envs built the same way with the same base-env history: env1 played with queries, env2 made
+    the same moves without querying (a different belief), then its transforms' random state is disturbed."""
+
+    def build():  # long tasks, no query failure: nothing ends during the first 30 steps
+        return make_grid_env(4, "ours", seed=11, p_expert=0.5, depth=4, query_failure_prob=0.0, max_steps=100)
 
     env1, env2 = build(), build()
     d1, d2 = Driver(env1), Driver(env2)
     d1.reset()
     d2.reset()
     moves_g = torch.Generator().manual_seed(0)
-    # env1 plays with queries; env2 makes the same moves without querying (same base-env state,
-    # different belief), then its transforms' random state is disturbed
     for _ in range(30):
         a = torch.randint(0, 4, (4,), generator=moves_g)
         q = torch.randint(0, 2, (4,), generator=moves_g)
@@ -629,27 +653,75 @@ def test_state_dict_round_trip():
         n2 = d2.step(a, 0)
         assert not n1[keys.DONE].any() and not n2[keys.DONE].any()
     assert torch.equal(env1.base_env.agent_pos, env2.base_env.agent_pos)
-    assert not torch.equal(d1.td[keys.BELIEF_MASK], d2.td[keys.BELIEF_MASK]) or not torch.equal(
-        d1.td[keys.BELIEF_WEIGHTS], d2.td[keys.BELIEF_WEIGHTS])
+    assert not torch.equal(d1.td[keys.BELIEF_WEIGHTS], d2.td[keys.BELIEF_WEIGHTS])
     det2, q2, bp2 = env2.transform[0], env2.transform[1], env2.transform[2]
     det2.generator.manual_seed(999)
     det2.confidence = torch.full((4,), 0.77)
     q2.generator.manual_seed(999)
     bp2.rng.seed(999)
+    return (env1, d1), (env2, d2)
 
-    import copy; state = copy.deepcopy(env1.transform.state_dict())
-    env2.transform.load_state_dict(state)
-    assert torch.equal(det2.confidence, env1.transform[0].confidence)
-    assert [e.to_state() for e in bp2.episodes] == [e.to_state() for e in env1.transform[2].episodes]
-    # the tensordict carried by the caller must be the loaded env's: take env1's
-    d2.td = d1.td.clone()
+
+def _check_continues_identically(d1, d2):
+    d2.td = d1.td.clone()  # the tensordict carried by the caller: take env1's
     g1, g2 = torch.Generator().manual_seed(1), torch.Generator().manual_seed(1)
     outs1, outs2 = _random_steps(d1, 120, g1), _random_steps(d2, 120, g2)
-    for o1, o2 in zip(outs1, outs2):
-        assert_same(belief_of(o1), belief_of(o2))
-        for k in (keys.DETECTOR_OUTPUT, keys.REWARD, keys.DONE, keys.EVIDENCE, keys.DETECTOR_KIND):
-            assert torch.equal(o1[k], o2[k]), k
+    for t, (o1, o2) in enumerate(zip(outs1, outs2)):
+        for k in (keys.DETECTOR_OUTPUT, keys.DETECTOR_KIND, keys.EVIDENCE, keys.REWARD, keys.DONE):
+            assert torch.equal(o1[k], o2[k]), (t, k)
+        b1, b2 = belief_of(o1), belief_of(o2)
+        for k in b1:
+            assert torch.equal(b1[k], b2[k]), (t, k)
     assert any(o[keys.QUERIED].any() for o in outs1)
+    assert any(o[keys.DONE].any() for o in outs1)  # resets (new tasks, new detector draws) are covered
+
+
+def test_state_dict_round_trip():
+    """Through a checkpoint file: torch.save(env1.transform.state_dict()) -> env2.transform.load_state_dict."""
+    (env1, d1), (env2, d2) = _played_pair()
+    buf = io.BytesIO()
+    torch.save(env1.transform.state_dict(), buf)
+    buf.seek(0)
+    env2.transform.load_state_dict(torch.load(buf, weights_only=False))
+    assert torch.equal(env2.transform[0].confidence, env1.transform[0].confidence)
+    assert [e.to_state() for e in env2.transform[2].episodes] == [e.to_state() for e in env1.transform[2].episodes]
+    _check_continues_identically(d1, d2)
+
+
+def test_state_dict_round_trip_in_memory():
+    """env2.transform.load_state_dict(env1.transform.state_dict()) between two live envs."""
+    (env1, d1), (env2, d2) = _played_pair()
+    env2.transform.load_state_dict(env1.transform.state_dict())
+    _check_continues_identically(d1, d2)
+
+
+def test_load_state_dict_does_not_alias_the_source():
+    """As with nn.Module buffers, loading copies: the source env running on must not change the target."""
+    env1, env2 = make_grid_env(4, "ours", seed=11), make_grid_env(4, "ours", seed=11)
+    env1.reset()
+    env2.reset()
+    env2.transform.load_state_dict(env1.transform.state_dict())
+    det1, det2 = env1.transform[0], env2.transform[0]
+    conf, kind = det2.confidence.clone(), det2.detector_kind.clone()
+    weights = env2.transform[2].state_dict()["_extra_state"]["buffers"]["belief_weights"].clone()
+    td = env1.reset()
+    for _ in range(5):  # env1's partial resets redraw its detectors in place
+        td = env1.reset(td.set("_reset", torch.tensor([[True], [False], [True], [False]])))
+    assert not torch.equal(det1.confidence, conf) or not torch.equal(det1.detector_kind, kind)
+    assert torch.equal(det2.confidence, conf)
+    assert torch.equal(det2.detector_kind, kind)
+    assert torch.equal(env2.transform[2].state_dict()["_extra_state"]["buffers"]["belief_weights"], weights)
+
+
+def test_detector_state_in_state_dict():
+    det = EventDetector(PROPS, seed=0)
+    det._reset(TensorDict({}, [3]), TensorDict({keys.LABELS: _labels(None, 3)}, [3]))
+    det2 = EventDetector(PROPS, seed=5)
+    det2.load_state_dict(det.state_dict())
+    assert torch.equal(det2.confidence, det.confidence)
+    labels = _labels("a", 64)
+    conf = torch.full((64,), 0.95)
+    assert torch.equal(det.detect(labels, conf), det2.detect(labels, conf))
 
 
 # -- composability: the transforms on a gymnasium toy-text env ----------------------------------------------
@@ -669,6 +741,9 @@ def make_frozenlake_belief_env(num_envs: int = 1, seed: int = 0) -> TransformedE
     table[10, FROZEN_PROPS.index("d")] = True
     table[14, FROZEN_PROPS.index("c")] = True
     task = "F (a & F d) | F (b & F c)"
+    # The transforms work on batched envs (labels are [B, P]): SerialEnv gives GymEnv a batch dimension
+    # in-process. categorical_action_encoding=True makes GymEnv write the state (and the action) as an
+    # index rather than a one-hot vector.
     base = SerialEnv(num_envs, lambda: GymEnv("FrozenLake-v1", is_slippery=False,
                                               categorical_action_encoding=True))
     return TransformedEnv(base, Compose(
@@ -769,14 +844,3 @@ def test_transforms_without_detector():
     roll = env.rollout(2, policy=lambda td: td.set(keys.ACTION, torch.tensor([2])))
     assert roll["next", keys.REWARD][0, :, 0].tolist() == [0.0, 1.0]
     assert roll["next", keys.TERMINATED][0, :, 0].tolist() == [False, True]
-
-
-def test_detector_state_in_state_dict():
-    det = EventDetector(PROPS, seed=0)
-    det._reset(TensorDict({}, [3]), TensorDict({keys.LABELS: _labels(None, 3)}, [3]))
-    sd = det.state_dict()
-    det2 = EventDetector(PROPS, seed=5)
-    det2.load_state_dict(sd)
-    assert torch.equal(det2.confidence, det.confidence)
-    labels = _labels("a", 64)
-    assert torch.equal(det.detect(labels, torch.full((64,), 0.95)), det2.detect(labels, torch.full((64,), 0.95)))

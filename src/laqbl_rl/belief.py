@@ -14,8 +14,9 @@ bookkeeping for the r~ bonus and the reactivity metric; the policy only ever see
 
 ``sigma^p = {p}``, and the null proposition progresses with the empty set. Identical results merge.
 The support is capped at ``K`` (default :data:`DEFAULT_MAX_SUPPORT`): the heaviest ``K`` branches are
-kept and renormalised, and the dropped mass is added to ``pruned_mass`` (and counted in
-``pruned_branches``) so nothing disappears silently.
+kept and renormalised, and the dropped mass is accounted in ``pruned_mass`` (the share of the
+episode's initial belief dropped so far, in [0, 1]) and ``pruned_branches`` (how many branches), so
+nothing disappears silently.
 
 **Truth and reward** (see README, "Semantics"):
 
@@ -131,7 +132,8 @@ class Belief:
         ranked = self.branches()
         kept, dropped = ranked[: self.max_support], ranked[self.max_support :]
         mass = sum(w for _, _, w in dropped)
-        self.pruned_mass += mass
+        # as a share of the episode's initial belief: what was kept so far loses the fraction `mass`
+        self.pruned_mass = 1.0 - (1.0 - self.pruned_mass) * (1.0 - mass)
         self.pruned_branches += len(dropped)
         keep_total = 1.0 - mass
         self.weights = {(f, u): w / keep_total for f, u, w in kept}

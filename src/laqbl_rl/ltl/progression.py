@@ -74,6 +74,10 @@ def implies(x: Formula, y: Formula) -> bool:
     """``True`` only if every trace satisfying ``x`` satisfies ``y`` (sound, incomplete)."""
     if x is y or x is FALSE or y is TRUE:
         return True
+    if x.props.isdisjoint(y.props):
+        # every rule below bottoms out in identity or a constant: formulas without a common proposition
+        # are only related through constants, which simplification has removed (still sound: "False")
+        return False
     key = (x, y)
     r = _implies_cache.get(key)
     if r is None:

@@ -35,14 +35,26 @@ class RGCNRootEncoder(nn.Module):
     plus a root weight and a bias. It sums messages (``aggr="add"`` as DGL); in a syntax tree a node
     receives at most one message per relation, so PyG's default ``"mean"`` would give the same.
 
+    **Implementation** (``impl``): ``"fused"`` (default) computes exactly what the ``RGCNConv`` computes,
+    from the same parameters (``conv.weight`` [R, in, out], ``conv.root``, ``conv.bias``), with one
+    matmul, one gather and one ``index_add`` per round, and the ``h0`` half of the input projection
+    computed once for all rounds; ``"pyg"`` calls the ``RGCNConv``. Why not always the latter: on
+    this project's small trees ``RGCNConv`` runs one ``propagate`` per relation and round (32 per
+    forward), and that Python overhead made it about 2x slower on a PPO minibatch (13 ms vs 6.9 ms
+    forward+backward for 30 graphs, benchmarks/bench_models.py); tests check the two agree.
+
     Args:
         vocab_size: number of token ids (``FormulaVocabulary.size``, PAD included).
         hidden: feature width (32 in LTL2Action).
         layers: rounds of message passing with the shared conv (8 in LTL2Action).
+        impl: ``"fused"`` or ``"pyg"``.
     """
 
-    def __init__(self, vocab_size: int, hidden: int = 32, layers: int = 8):
+    def __init__(self, vocab_size: int, hidden: int = 32, layers: int = 8, impl: str = "fused"):
         super().__init__()
+        if impl not in ("fused", "pyg"):
+            raise ValueError(f"impl must be 'fused' or 'pyg', got {impl!r}")
+        self.impl = impl
         self.layers = int(layers)
         self.out_features = int(hidden)
         self.embed = nn.Embedding(vocab_size, hidden)
@@ -55,8 +67,22 @@ class RGCNRootEncoder(nn.Module):
         """
         h0 = self.embed(graphs.node_tokens)
         h = h0
+        if self.impl == "pyg":
+            for _ in range(self.layers):
+                h = torch.tanh(self.conv(torch.cat([h, h0], dim=-1), graphs.edge_index, graphs.edge_type))
+            return h[graphs.root_index]
+        hid, rel = self.out_features, NUM_EDGE_TYPES
+        # [in, (R + 1) * out]: the R relation weights and the root weight side by side
+        w = torch.cat([self.conv.weight.permute(1, 0, 2).reshape(2 * hid, rel * hid), self.conv.root], dim=1)
+        w_h, w_h0 = w[:hid], w[hid:]
+        const = h0 @ w_h0  # the h0 half of every round's projection
+        src, dst = graphs.edge_index
+        gather = src * (rel + 1) + graphs.edge_type  # row of [M * (R + 1), out] holding each message
         for _ in range(self.layers):
-            h = torch.tanh(self.conv(torch.cat([h, h0], dim=-1), graphs.edge_index, graphs.edge_type))
+            proj = (h @ w_h + const).view(-1, rel + 1, hid)
+            root = proj[:, rel] + self.conv.bias
+            msgs = proj.reshape(-1, hid)[gather]
+            h = torch.tanh(root.index_add(0, dst, msgs))
         return h[graphs.root_index]
 
 

@@ -52,6 +52,14 @@ __all__ = ["BeliefProgression"]
 _BOOL_OUT = (keys.SUCCESS, keys.COMPLETED_UNCERTAIN, keys.TRUTH_UNCERTAIN)
 
 
+def _check_batched(labels, propositions) -> None:
+    if labels.ndim != 2 or labels.shape[-1] != len(propositions):
+        raise ValueError(
+            f"labels must be [B, {len(propositions)}] (a batched env and one column per proposition), got "
+            f"{tuple(labels.shape)}; wrap an unbatched env in torchrl.envs.SerialEnv(1, make_env)"
+        )
+
+
 class BeliefProgression(Transform):
     """Belief over possible LTLs, truth progression, reward and termination (module docstring).
 
@@ -83,12 +91,12 @@ class BeliefProgression(Transform):
         self._sigma = [frozenset((p,)) for p in self.propositions] + [EMPTY]  # sigma^p per column of O
         self.episodes: list[EpisodeBelief] = []
         self._stable: list[bool] = []  # belief and truth unchanged by null progression
-        self._buffers: dict[str, torch.Tensor] = {}
+        self._belief_buffers: dict[str, torch.Tensor] = {}
 
     # -- state per env -----------------------------------------------------------------------------
     def _allocate(self, b: int) -> None:
         k, n = self.slots, self.max_nodes
-        self._buffers = {
+        self._belief_buffers = {
             keys.BELIEF_TOKENS: torch.zeros(b, k, n, dtype=torch.int16),
             keys.BELIEF_PARENTS: torch.full((b, k, n), -1, dtype=torch.int16),
             keys.BELIEF_EDGE_TYPES: torch.zeros(b, k, n, dtype=torch.int8),
@@ -101,12 +109,13 @@ class BeliefProgression(Transform):
 
     def _encode_row(self, i: int) -> None:
         """Write env i's belief into the buffers (slots sorted by decreasing belief)."""
-        buf = self._buffers
+        buf = self._belief_buffers
         tok, par, edg = buf[keys.BELIEF_TOKENS][i], buf[keys.BELIEF_PARENTS][i], buf[keys.BELIEF_EDGE_TYPES][i]
         weights = buf[keys.BELIEF_WEIGHTS][i]
         mask = buf[keys.BELIEF_MASK][i]
         belief = self.episodes[i].belief
-        items = sorted(belief.formulas().items(), key=lambda t: -t[1])  # merge branches sharing psi
+        # merge branches sharing psi; order by belief, ties by text, so the order is a function of the belief
+        items = sorted(belief.formulas().items(), key=lambda t: (-t[1], str(t[0])))
         tok.zero_()
         par.fill_(-1)
         edg.zero_()
@@ -119,7 +128,7 @@ class BeliefProgression(Transform):
         self._pruned[i] = belief.pruned_mass
 
     def _write(self, td) -> None:
-        for k, v in self._buffers.items():
+        for k, v in self._belief_buffers.items():
             td.set(k, v.clone())
         td.set(keys.PRUNED_MASS, self._pruned.clone())
 
@@ -143,6 +152,7 @@ class BeliefProgression(Transform):
 
     def _step(self, tensordict, next_tensordict):
         labels = next_tensordict.get(keys.LABELS)
+        _check_batched(labels, self.propositions)
         b, n_props = labels.shape
         evidence = next_tensordict.get(keys.EVIDENCE, None)
         if evidence is None:
@@ -212,14 +222,14 @@ class BeliefProgression(Transform):
         return {
             "episodes": [None if e is None else e.to_state() for e in self.episodes],
             "rng": self.rng.getstate(),
-            "buffers": self._buffers,
-            "pruned": getattr(self, "_pruned", None),
+            "buffers": {k: v.clone() for k, v in self._belief_buffers.items()},
+            "pruned": None if getattr(self, "_pruned", None) is None else self._pruned.clone(),
         }
 
     def set_extra_state(self, state):
         self.episodes = [None if s is None else EpisodeBelief.from_state(s) for s in state["episodes"]]
         self._stable = [False] * len(self.episodes)
         self.rng.setstate(state["rng"])
-        self._buffers = {k: v.clone() for k, v in state["buffers"].items()}
+        self._belief_buffers = {k: v.clone() for k, v in state["buffers"].items()}
         if state["pruned"] is not None:
             self._pruned = state["pruned"].clone()

@@ -131,6 +131,11 @@ class EventDetector(Transform):
     # -- the detector itself -----------------------------------------------------------------------
     def detect(self, labels: torch.Tensor, confidence: torch.Tensor) -> torch.Tensor:
         """O [B, P+1] for true-label rows ``labels`` [B, P] and per-env confidences [B]."""
+        if labels.ndim != 2 or labels.shape[-1] != len(self.propositions):
+            raise ValueError(
+                f"EventDetector: labels must be [B, {len(self.propositions)}] (a batched env, one column per "
+                f"proposition), got {tuple(labels.shape)}; wrap an unbatched env in torchrl.envs.SerialEnv(1, ...)"
+            )
         b, n_props = labels.shape
         counts = labels.sum(-1)
         if bool((counts > 1).any()):
@@ -177,5 +182,5 @@ class EventDetector(Transform):
 
     def set_extra_state(self, state):
         self.generator.set_state(state["generator"])
-        self.confidence = state["confidence"]
-        self.detector_kind = state["detector_kind"]
+        self.confidence = None if state["confidence"] is None else state["confidence"].clone()
+        self.detector_kind = None if state["detector_kind"] is None else state["detector_kind"].clone()

@@ -23,7 +23,8 @@ class LabelingFunction(Transform):
 
     Args:
         propositions: the proposition names (columns of ``labels``).
-        table: bool/int [n_states, P]; ``labels = table[observation]`` (one-hot observations are argmax-ed).
+        table: bool/int [n_states, P]; ``labels = table[state]`` where the state is the observation's index,
+            or its argmax when the observation is one-hot (last dim == n_states, as GymEnv writes Discrete).
         fn: alternatively a vectorised function from the observation to bool [B, P].
         in_key: the observation entry to read (default ``observation``).
     """
@@ -46,7 +47,11 @@ class LabelingFunction(Transform):
         if self.fn is not None:
             out = torch.as_tensor(self.fn(obs)).bool()
         else:
-            idx = obs.argmax(-1) if obs.dtype == torch.bool or obs.is_floating_point() else obs
+            n_states = self.table.shape[0]
+            if obs.ndim >= 1 and obs.shape[-1] == n_states and n_states > 1:
+                idx = obs.argmax(-1)  # one-hot encoded (bool, int or float)
+            else:
+                idx = obs.squeeze(-1) if obs.ndim >= 2 and obs.shape[-1] == 1 else obs
             out = self.table[idx.long().reshape(-1)].reshape(*idx.shape, len(self.propositions))
         return out
 
