@@ -298,3 +298,30 @@ def test_fused_rgcn_equals_torch_geometric_rgcnconv():
     m.zero_grad()
     reference.sum().backward()
     assert torch.allclose(g_fused, m.conv.weight.grad, atol=1e-5)
+
+
+def test_trunk_is_computed_once_per_minibatch_for_actor_and_critic():
+    """A PPO loss calls actor and critic on the same minibatch: the shared trunk runs once, and the
+    gradients of both heads still reach it; after a backward the trunk recomputes."""
+    torch.manual_seed(0)
+    actor, critic = make_actor_critic(GridCNN, VOCAB, 4, "action")
+    trunk = actor.module[0].module.trunk
+    calls = []
+    trunk.belief_embedding.register_forward_hook(lambda *a: calls.append(1))
+    td = fake_td((8,))
+    actor(td)
+    critic(td)
+    assert len(calls) == 1
+    (td["action_log_prob"].sum() + td["action_value"].sum()).backward()
+    g_both = trunk.belief_embedding.gnn.conv.weight.grad.clone()
+    assert g_both.abs().sum() > 0
+    critic(td)  # the graph was freed by the backward: a fresh forward
+    assert len(calls) == 2
+    # the same gradient as two separate trunk passes
+    trunk.zero_grad()
+    trunk._last = None
+    actor(td)
+    trunk._last = None
+    critic(td)
+    (td["action_log_prob"].sum() + td["action_value"].sum()).backward()
+    assert torch.allclose(trunk.belief_embedding.gnn.conv.weight.grad, g_both, atol=1e-5)

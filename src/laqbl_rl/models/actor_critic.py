@@ -59,6 +59,13 @@ class StateBeliefEncoder(nn.Module):
     """The trunk of one policy: ``concat(state_encoder(s), E_belief(Psi, b))``, ``[*L, out_features]``.
 
     Forward arguments: the observation, then the five belief tensors (order of :data:`BELIEF_KEYS`).
+
+    The actor and the critic of one policy share this trunk, and a PPO loss calls both on the same
+    minibatch: the trunk remembers its last call, and a second call on the very same input tensors
+    (same objects, unmodified) with unchanged parameters and the same grad mode returns the same output
+    (the graph is shared, so gradients from both heads flow into it once). The cache holds the inputs,
+    so their ids cannot be reused while it lives, and a backward pass through the output clears it
+    (after a backward the graph is freed and must not be handed out again).
     """
 
     def __init__(self, state_encoder: nn.Module, belief_embedding: BeliefLTLEmbedding):
@@ -66,10 +73,27 @@ class StateBeliefEncoder(nn.Module):
         self.state_encoder = state_encoder
         self.belief_embedding = belief_embedding
         self.out_features = int(state_encoder.out_features) + belief_embedding.out_features
+        self._last: tuple | None = None
+
+    def _key(self, inputs) -> tuple:
+        return (torch.is_grad_enabled(), self.training, tuple((id(x), x._version) for x in inputs),
+                tuple(p._version for p in self.parameters()))
 
     def forward(self, observation, tokens, parents, edge_types, weights, mask) -> torch.Tensor:
+        inputs = (observation, tokens, parents, edge_types, weights, mask)
+        key = self._key(inputs)
+        if self._last is not None and self._last[0] == key:
+            return self._last[2]
         e_b = self.belief_embedding(tokens, parents, edge_types, weights, mask)
-        return torch.cat([self.state_encoder(observation), e_b], dim=-1)
+        out = torch.cat([self.state_encoder(observation), e_b], dim=-1)
+        self._last = (key, inputs, out)
+        if out.requires_grad:
+            out.register_hook(self._forget)
+        return out
+
+    def _forget(self, grad):
+        self._last = None
+        return None
 
 
 class _Head(nn.Module):

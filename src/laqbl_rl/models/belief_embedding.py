@@ -108,5 +108,5 @@ class BeliefLTLEmbedding(nn.Module):
             )
             x = self.root_features(u_tok, u_par, u_et)  # [U, hidden]: one pass per unique graph
             w = weights.reshape(-1)[slots].to(x.dtype).unsqueeze(-1)
-            pooled = pooled.index_add(0, torch.div(slots, k, rounding_mode="floor"), x[inverse] * w)
+            pooled = pooled.index_add(0, torch.div(slots, k, rounding_mode="floor"), x.index_select(0, inverse) * w)
         return self.readout(pooled).reshape(*lead, self.out_features)

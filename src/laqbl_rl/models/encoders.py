@@ -81,9 +81,9 @@ class RGCNRootEncoder(nn.Module):
         for _ in range(self.layers):
             proj = (h @ w_h + const).view(-1, rel + 1, hid)
             root = proj[:, rel] + self.conv.bias
-            msgs = proj.reshape(-1, hid)[gather]
+            msgs = proj.reshape(-1, hid).index_select(0, gather)  # backward: index_add (fast on CPU)
             h = torch.tanh(root.index_add(0, dst, msgs))
-        return h[graphs.root_index]
+        return h.index_select(0, graphs.root_index)
 
 
 def _flatten_images(x: torch.Tensor, shape: tuple[int, int, int]) -> tuple[torch.Tensor, torch.Size]:

@@ -96,16 +96,19 @@ class TrainConfig:
             raise ConfigError(f"method={self.method!r} is unknown; choose one of {METHODS}")
         if self.env.name not in ("grid", "pipe"):
             raise ConfigError(f"env.name={self.env.name!r} is unknown; choose grid or pipe")
+        for name, value in (("env.num_envs", self.env.num_envs),
+                            ("collector.frames_per_batch", self.collector.frames_per_batch),
+                            ("loss.epochs", self.loss.epochs), ("loss.minibatch_size", self.loss.minibatch_size),
+                            ("collector.total_frames", self.collector.total_frames),
+                            ("logger.log_interval", self.logger.log_interval),
+                            ("logger.checkpoint_interval", self.logger.checkpoint_interval)):
+            if value < 1:
+                raise ConfigError(f"{name} must be >= 1, got {value}")
         if self.collector.frames_per_batch % self.env.num_envs:
             raise ConfigError(f"collector.frames_per_batch ({self.collector.frames_per_batch}) must be a multiple "
                               f"of env.num_envs ({self.env.num_envs})")
         if self.logger.backend not in ("csv", "tensorboard", "none"):
             raise ConfigError(f"logger.backend={self.logger.backend!r}: choose csv, tensorboard or none")
-        for name, value in (("loss.epochs", self.loss.epochs), ("loss.minibatch_size", self.loss.minibatch_size),
-                            ("collector.total_frames", self.collector.total_frames),
-                            ("logger.checkpoint_interval", self.logger.checkpoint_interval)):
-            if value < 1:
-                raise ConfigError(f"{name} must be >= 1, got {value}")
         return self
 
 

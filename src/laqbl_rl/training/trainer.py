@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-from tensordict.nn import TensorDictSequential
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.objectives import ClipPPOLoss
@@ -24,6 +23,7 @@ from .. import keys
 from ..graphs import FormulaVocabulary
 from ..metrics import EpisodeMetrics
 from ..models import make_laqbl_policies
+from ..models.phase_policy import PhaseGatedPolicy
 from .advantage import decision_point_gae
 from .checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from .config import TrainConfig, to_dict
@@ -64,7 +64,8 @@ class AgentModels(nn.Module):
         self.query_actor, self.query_critic = None, None
         if cfg.method in ("ours", "ltl2action"):
             self.query_actor, self.query_critic = nets.query_actor, nets.query_critic
-            self.policy = TensorDictSequential(self.action_actor, self.query_actor)
+            # each actor runs only on the rows of its phase (same keys as TensorDictSequential(pi^a, pi^q))
+            self.policy = PhaseGatedPolicy({0: self.action_actor, 1: self.query_actor}, {0: 4, 1: 2})
             self.phases = {keys.ACTION: 0, keys.QUERY: 1}
         elif cfg.method == "regular_query":
             self.policy = self.action_actor

@@ -1,0 +1,379 @@
+"""Training infrastructure: config validation, the Hydra recipe, atomic checkpoints, kill and resume,
+and ``python -m laqbl_rl.evaluate`` (checkpoints, the scripted reference policies, bad options)."""
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from laqbl_rl import evaluate as evaluate_mod
+from laqbl_rl.training import CheckpointError, ConfigError, from_dict, load_checkpoint, save_checkpoint, train
+
+REPO = Path(__file__).resolve().parents[1]
+RECIPE = REPO / "recipes" / "train_grid.py"
+SUMMARY_KEYS = ("episodes", "return_mean", "return_std", "success_rate", "reactivity", "reactivity_accuracy",
+                "empty_cell_visits_mean", "queries_mean", "empty_query_rate", "query_failure_rate",
+                "episode_length_mean")
+TINY = {"env": {"num_envs": 8}, "collector": {"frames_per_batch": 1024, "total_frames": 2048},
+        "logger": {"progress_bar": False, "checkpoint_interval": 1}}
+
+
+def _run(args, timeout=300, **kw):
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    env.pop("HYDRA_FULL_ERROR", None)
+    return subprocess.run([sys.executable, *map(str, args)], cwd=REPO, env=env, capture_output=True, text=True,
+                          timeout=timeout, **kw)
+
+
+def _rows(path: Path) -> list[tuple[int, float]]:
+    with open(path, newline="") as f:
+        return [(int(step), float(value)) for step, value in csv.reader(f)]
+
+
+def _adam_steps(state: dict, actor: str) -> set[int]:
+    return {int(s["step"]) for s in state["optimizers"][actor]["state"].values()}
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory) -> Path:
+    """A checkpoint of 2048 frames of LAQBL (``ours``)."""
+    log_dir = tmp_path_factory.mktemp("tiny")
+    cfg = from_dict({**TINY, "logger": {**TINY["logger"], "log_dir": str(log_dir)}})
+    train(cfg)
+    path = log_dir / cfg.run_name / "checkpoint.pt"
+    assert path.is_file()
+    return path
+
+
+# -- config -----------------------------------------------------------------------------------------
+
+def test_config_defaults_are_valid_and_round_trip():
+    from laqbl_rl.training import to_dict
+
+    cfg = from_dict({})
+    assert cfg.method == "ours" and cfg.env.num_envs == 16 and cfg.collector.frames_per_batch == 2048
+    assert from_dict(to_dict(cfg)) == cfg
+    cfg = from_dict({"seed": 3, "env": {"p_expert": 1}, "collector": {"total_frames": 1e6}})
+    assert cfg.env.p_expert == 1.0 and isinstance(cfg.env.p_expert, float)
+    assert cfg.collector.total_frames == 1_000_000 and isinstance(cfg.collector.total_frames, int)
+
+
+def test_config_unknown_top_level_key_raises_naming_it():
+    with pytest.raises(ConfigError, match="nosuchkey"):
+        from_dict({"nosuchkey": 1})
+
+
+@pytest.mark.parametrize("group", ["env", "collector", "loss", "optim", "logger"])
+def test_config_unknown_key_in_group_raises_naming_it(group):
+    with pytest.raises(ConfigError) as e:
+        from_dict({group: {"bogus_key": 1}})
+    assert "bogus_key" in str(e.value) and f"'{group}'" in str(e.value)
+
+
+@pytest.mark.parametrize("data, key", [
+    ({"env": {"num_envs": "eight"}}, "env.num_envs"),
+    ({"env": {"num_envs": 8.5}}, "env.num_envs"),
+    ({"seed": None}, "seed"),
+    ({"resume": "yes"}, "resume"),
+    ({"logger": {"progress_bar": 1}}, "logger.progress_bar"),
+    ({"optim": {"lr": "fast"}}, "optim.lr"),
+    ({"env": 8}, "env"),
+    ({"collector": [1024]}, "collector"),
+])
+def test_config_wrong_types_raise(data, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        from_dict(data)
+
+
+def test_config_frames_per_batch_must_be_a_multiple_of_num_envs():
+    with pytest.raises(ConfigError, match="multiple"):
+        from_dict({"env": {"num_envs": 10}, "collector": {"frames_per_batch": 1024}})
+    assert from_dict({"env": {"num_envs": 8}, "collector": {"frames_per_batch": 1024}}).env.num_envs == 8
+
+
+@pytest.mark.parametrize("data", [{"env": {"num_envs": 0}}, {"collector": {"frames_per_batch": 0}},
+                                  {"loss": {"epochs": 0}}, {"collector": {"total_frames": -5}},
+                                  {"logger": {"log_interval": 0}}])
+def test_config_non_positive_counts_raise(data):
+    (group, inner), = data.items()
+    (key, _), = inner.items()
+    with pytest.raises(ConfigError, match=rf"{group}\.{key} must be >= 1"):
+        from_dict(data)
+
+
+def test_config_unknown_method_and_values_raise():
+    with pytest.raises(ConfigError, match="nosuch"):
+        from_dict({"method": "nosuch"})
+    with pytest.raises(ConfigError, match="env.name"):
+        from_dict({"env": {"name": "atari"}})
+    with pytest.raises(ConfigError, match="logger.backend"):
+        from_dict({"logger": {"backend": "wandb"}})
+
+
+# -- the Hydra recipe -------------------------------------------------------------------------------
+
+def test_recipe_rejects_unknown_override(tmp_path):
+    for key in ("nosuchkey", "env.nosuchkey"):
+        r = _run([RECIPE, f"{key}=1", f"logger.log_dir={tmp_path}"], timeout=120)
+        assert r.returncode != 0
+        err = r.stdout + r.stderr
+        assert f"Could not override '{key}'" in err and "not in struct" in err, err
+    # appending with + passes Hydra but not laqbl_rl's config
+    r = _run([RECIPE, "+nosuchkey=1", f"logger.log_dir={tmp_path}"], timeout=120)
+    assert r.returncode != 0
+    assert "ConfigError" in r.stderr and "unknown config key(s) ['nosuchkey']" in r.stderr, r.stderr
+    assert not list(tmp_path.glob("grid_*")), "nothing may be trained"
+
+
+def test_recipe_unknown_method_fails_with_config_error(tmp_path):
+    r = _run([RECIPE, "method=nosuch", "collector.total_frames=1024", "env.num_envs=8",
+              "collector.frames_per_batch=1024", f"logger.log_dir={tmp_path}"], timeout=120)
+    assert r.returncode != 0
+    assert "ConfigError: method='nosuch' is unknown" in r.stderr, r.stderr
+    assert not list(tmp_path.glob("grid_*")), "nothing may be trained"
+
+
+# -- checkpoints ------------------------------------------------------------------------------------
+
+def test_save_checkpoint_is_atomic(tmp_path):
+    folder = tmp_path / "run"
+    path = folder / "checkpoint.pt"
+    save_checkpoint(path, {"frames": 1, "w": torch.arange(3)})
+    assert [p.name for p in folder.iterdir()] == ["checkpoint.pt"]
+    save_checkpoint(path, {"frames": 2, "w": torch.arange(4)})  # overwrite
+    assert [p.name for p in folder.iterdir()] == ["checkpoint.pt"]
+    state = load_checkpoint(path)
+    assert state["frames"] == 2 and state["w"].tolist() == [0, 1, 2, 3]
+    # a save that fails midway (unpicklable state) leaves the previous checkpoint intact and no temp file
+    with pytest.raises(Exception):
+        save_checkpoint(path, {"frames": 3, "w": torch.zeros(10_000), "bad": lambda: None})
+    assert [p.name for p in folder.iterdir()] == ["checkpoint.pt"]
+    assert load_checkpoint(path)["frames"] == 2
+
+
+def test_save_checkpoint_interrupted_at_rename_keeps_old_file(tmp_path, monkeypatch):
+    path = tmp_path / "checkpoint.pt"
+    save_checkpoint(path, {"frames": 1})
+
+    def crash(*a, **k):
+        raise KeyboardInterrupt  # a BaseException, as on Ctrl-C
+
+    monkeypatch.setattr(os, "replace", crash)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(path, {"frames": 2})
+    monkeypatch.undo()
+    assert [p.name for p in tmp_path.iterdir()] == ["checkpoint.pt"]
+    assert load_checkpoint(path)["frames"] == 1
+
+
+def _assert_corrupt_error(path):
+    with pytest.raises(CheckpointError) as e:
+        load_checkpoint(path)
+    msg = str(e.value)
+    assert str(path) in msg and "corrupt" in msg
+    assert "delete it" in msg and "another checkpoint" in msg  # what to do
+
+
+def test_load_checkpoint_garbage_bytes(tmp_path):
+    path = tmp_path / "checkpoint.pt"
+    path.write_bytes(b"\x00\xffthis is not a checkpoint" * 10)
+    _assert_corrupt_error(path)
+    path.write_bytes(b"")
+    _assert_corrupt_error(path)
+
+
+def test_load_checkpoint_truncated(tmp_path, tiny_checkpoint):
+    data = tiny_checkpoint.read_bytes()
+    path = tmp_path / "checkpoint.pt"
+    for size in (len(data) // 2, len(data) - 100, 64):
+        path.write_bytes(data[:size])
+        _assert_corrupt_error(path)
+
+
+def test_load_checkpoint_missing_or_foreign(tmp_path):
+    with pytest.raises(CheckpointError, match="no checkpoint at"):
+        load_checkpoint(tmp_path / "nope.pt")
+    with pytest.raises(CheckpointError, match="no checkpoint at"):
+        load_checkpoint(tmp_path)  # a folder
+    torch.save({"frames": 1}, tmp_path / "foreign.pt")
+    with pytest.raises(CheckpointError, match="not a laqbl_rl checkpoint"):
+        load_checkpoint(tmp_path / "foreign.pt")
+    torch.save([1, 2], tmp_path / "list.pt")
+    with pytest.raises(CheckpointError, match="not a laqbl_rl checkpoint"):
+        load_checkpoint(tmp_path / "list.pt")
+
+
+# -- kill and resume --------------------------------------------------------------------------------
+
+def test_kill_and_resume(tmp_path):
+    fpb = 1024
+    common = ["env.num_envs=8", f"collector.frames_per_batch={fpb}", "logger.checkpoint_interval=1",
+              "logger.progress_bar=false", f"logger.log_dir={tmp_path}"]
+    run_dir = tmp_path / "grid_ours_seed0"
+    ckpt = run_dir / "checkpoint.pt"
+    scalars = run_dir / "logs" / "scalars"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+
+    # -- run 1: killed (SIGKILL) as soon as its checkpoint holds >= 2 batches --------------------------
+    with open(tmp_path / "run1.out", "w") as out:
+        proc = subprocess.Popen([sys.executable, str(RECIPE), "collector.total_frames=100000", *common], cwd=REPO,
+                                env=env, stdout=out, stderr=subprocess.STDOUT)
+        try:
+            deadline = time.monotonic() + 300
+            killed = None
+            while time.monotonic() < deadline and proc.poll() is None:
+                if ckpt.exists():
+                    state = load_checkpoint(ckpt)  # never half-written: saves are atomic
+                    if state["frames"] >= 2 * fpb:
+                        proc.send_signal(signal.SIGKILL)
+                        killed = state
+                        break
+                time.sleep(0.1)
+        finally:
+            if proc.poll() is None and killed is None:
+                proc.kill()
+            proc.wait(timeout=60)
+    log1 = (tmp_path / "run1.out").read_text()
+    assert killed is not None, f"no checkpoint with >= {2 * fpb} frames in time (rc {proc.returncode}):\n{log1}"
+    assert proc.returncode == -signal.SIGKILL
+    at_kill = load_checkpoint(ckpt)  # what the resumed run starts from
+    assert at_kill["frames"] == killed["frames"] and at_kill["updates"] == killed["updates"]
+    frames_at_kill = at_kill["frames"]
+    assert frames_at_kill % fpb == 0 and at_kill["updates"] == frames_at_kill // fpb
+    steps_at_kill = [s for s, _ in _rows(scalars / "action" / "loss_objective.csv")]
+    assert steps_at_kill == list(range(fpb, frames_at_kill + 1, fpb)), (steps_at_kill, frames_at_kill)
+    adam_at_kill = {actor: _adam_steps(at_kill, actor) for actor in ("action", "query")}
+    assert all(len(s) == 1 for s in adam_at_kill.values()), adam_at_kill
+
+    # -- run 2: resumed, to 2 more batches -------------------------------------------------------------
+    total = frames_at_kill + 2 * fpb
+    r = _run([RECIPE, "resume=true", f"collector.total_frames={total}", *common], timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"resumed at {frames_at_kill} frames" in r.stdout
+    final = load_checkpoint(ckpt)
+    assert final["frames"] == total > frames_at_kill
+    assert final["updates"] == at_kill["updates"] + 2
+    assert final["config"]["resume"] is True and final["config"]["collector"]["total_frames"] == total
+
+    # the logs continue: rows from both runs, steps strictly increasing across the boundary
+    for name in ("action/loss_objective", "query/loss_objective", "train/episodes", "fps"):
+        steps = [s for s, _ in _rows(scalars / f"{name}.csv")]
+        assert steps == list(range(fpb, total + 1, fpb)), (name, steps)
+        assert all(a < b for a, b in zip(steps, steps[1:]))
+
+    # the optimizers were restored: Adam's step counts went on from the killed run's (each resumed
+    # update takes >= 1 minibatch step per epoch; fresh optimizers would have started again from 0)
+    epochs = final["config"]["loss"]["epochs"]
+    for actor in ("action", "query"):
+        (before,), after = adam_at_kill[actor], _adam_steps(final, actor)
+        assert len(after) == 1 and after.pop() >= before + 2 * epochs, (actor, before, _adam_steps(final, actor))
+
+
+def test_resume_of_finished_run_trains_nothing(tmp_path, tiny_checkpoint):
+    state = load_checkpoint(tiny_checkpoint)
+    data = {**state["config"], "resume": True}
+    data["logger"] = {**data["logger"], "log_dir": str(tiny_checkpoint.parent.parent)}
+    before = tiny_checkpoint.stat().st_mtime_ns
+    out = train(from_dict(data))
+    assert out == {"frames": state["frames"]}
+    assert tiny_checkpoint.stat().st_mtime_ns == before
+
+
+# -- evaluate ---------------------------------------------------------------------------------------
+
+def test_evaluate_checkpoint_json(tiny_checkpoint):
+    r = _run(["-m", "laqbl_rl.evaluate", "--checkpoint", tiny_checkpoint, "--episodes", 20, "--num-envs", 10,
+              "--json"], timeout=300)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert len(lines) == 1, r.stdout
+    summary = json.loads(lines[0])
+    assert isinstance(summary, dict)
+    for key in SUMMARY_KEYS:
+        assert key in summary, key
+    assert summary["episodes"] == 20
+    assert summary["policy"] == f"checkpoint:{tiny_checkpoint}"
+    assert 0.0 <= summary["success_rate"] <= 1.0 and 0.0 <= summary["reactivity"] <= 1.0
+    assert summary["query_failure_rate"] == 0.0  # evaluation default: no query failures
+    assert 1 <= summary["episode_length_mean"] <= 200
+    assert all(math.isfinite(summary[k]) for k in SUMMARY_KEYS if k != "reactivity_accuracy")
+
+
+def test_evaluate_corrupt_checkpoint_exits_2(tmp_path, tiny_checkpoint):
+    bad = tmp_path / "checkpoint.pt"
+    bad.write_bytes(tiny_checkpoint.read_bytes()[:1000])
+    r = _run(["-m", "laqbl_rl.evaluate", "--checkpoint", bad, "--episodes", 5, "--json"], timeout=300)
+    assert r.returncode == 2
+    assert r.stdout.strip() == ""
+    assert "error:" in r.stderr and "corrupt" in r.stderr and str(bad) in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_evaluate_checkpoint_wrong_method_or_missing(tmp_path, tiny_checkpoint, capsys):
+    assert evaluate_mod.main(["--checkpoint", str(tiny_checkpoint), "--method", "ltl2action",
+                              "--episodes", "2", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "method='ours'" in err and "ltl2action" in err
+    assert evaluate_mod.main(["--checkpoint", str(tmp_path / "none.pt"), "--episodes", "2"]) == 2
+    assert "no checkpoint at" in capsys.readouterr().err
+
+
+# expected returns with p_expert 0.5, r~ 0.4, no query failure (laqbl_rl.policies.scripted)
+SCRIPTED_EXPECTED = {"through": 1.015, "avoid": 1.0, "reactive": 1.165}
+
+
+@pytest.mark.parametrize("behaviour", list(SCRIPTED_EXPECTED))
+def test_scripted_policies_expected_returns(behaviour, capsys):
+    episodes = 2000
+    rc = evaluate_mod.main(["--policy", f"scripted:{behaviour}", "--episodes", str(episodes), "--num-envs", "100",
+                            "--p-expert", "0.5", "--bonus", "0.4", "--query-failure-prob", "0", "--seed", "1",
+                            "--json"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    s = json.loads(out)
+    assert s["episodes"] == episodes
+    assert s["query_failure_rate"] == 0.0
+    se = s["return_std"] / math.sqrt(episodes)
+    expected = SCRIPTED_EXPECTED[behaviour]
+    assert abs(s["return_mean"] - expected) <= 4 * se + 1e-9, (s["return_mean"], expected, se)
+    if behaviour == "avoid":
+        assert s["return_mean"] == 1.0 and s["return_std"] == 0.0
+        assert s["reactivity"] == 0.0 and s["success_rate"] == 1.0
+    else:
+        assert s["return_std"] > 0.0  # the outcome depends on the detector: a degenerate sample would pass
+    if behaviour == "reactive":
+        assert s["reactivity_accuracy"] == 1.0
+    if behaviour == "through":
+        assert s["reactivity"] == 1.0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--policy", "nosuch"], "unknown policy 'nosuch'"),
+    (["--policy", "scripted:nosuch"], "unknown scripted policy 'nosuch'"),
+    (["--policy", "scripted:avoid", "--depth", "6"], "depth 6"),
+    (["--policy", "scripted:avoid", "--p-expert", "1.5"], "p_expert"),
+    (["--policy", "scripted:avoid", "--episodes", "0"], "--episodes"),
+    (["--episodes", "5"], "exactly one of --policy or --checkpoint"),
+])
+def test_evaluate_bad_options_exit_2(args, message, capsys):
+    rc = evaluate_mod.main([*args, "--episodes", "4", "--num-envs", "2", "--json"] if "--episodes" not in args
+                           else [*args, "--num-envs", "2", "--json"])
+    captured = capsys.readouterr()
+    assert rc == 2
+    assert captured.out == ""
+    assert captured.err.startswith("error: ") and message in captured.err, captured.err
+
+
+def test_evaluate_bad_option_exit_code_from_command_line():
+    r = _run(["-m", "laqbl_rl.evaluate", "--policy", "scripted:avoid", "--p-expert", "1.5", "--episodes", 4],
+             timeout=120)
+    assert r.returncode == 2
+    assert "error: " in r.stderr and "p_expert must be a probability in [0, 1], got 1.5" in r.stderr
