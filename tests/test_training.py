@@ -2,9 +2,11 @@
 and ``python -m laqbl_rl.evaluate`` (checkpoints, the scripted reference policies, bad options)."""
 
 import csv
+import itertools
 import json
 import math
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -30,7 +32,7 @@ def _run(args, timeout=300, **kw):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     env.pop("HYDRA_FULL_ERROR", None)
     return subprocess.run([sys.executable, *map(str, args)], cwd=REPO, env=env, capture_output=True, text=True,
-                          timeout=timeout, **kw)
+                          timeout=timeout, check=False, **kw)
 
 
 def _rows(path: Path) -> list[tuple[int, float]]:
@@ -153,7 +155,7 @@ def test_save_checkpoint_is_atomic(tmp_path):
     state = load_checkpoint(path)
     assert state["frames"] == 2 and state["w"].tolist() == [0, 1, 2, 3]
     # a save that fails midway (unpicklable state) leaves the previous checkpoint intact and no temp file
-    with pytest.raises(Exception):
+    with pytest.raises(pickle.PicklingError):
         save_checkpoint(path, {"frames": 3, "w": torch.zeros(10_000), "bad": lambda: None})
     assert [p.name for p in folder.iterdir()] == ["checkpoint.pt"]
     assert load_checkpoint(path)["frames"] == 2
@@ -267,14 +269,14 @@ def test_kill_and_resume(tmp_path):
     for name in ("action/loss_objective", "query/loss_objective", "train/episodes", "fps"):
         steps = [s for s, _ in _rows(scalars / f"{name}.csv")]
         assert steps == list(range(fpb, total + 1, fpb)), (name, steps)
-        assert all(a < b for a, b in zip(steps, steps[1:]))
+        assert all(a < b for a, b in itertools.pairwise(steps))
 
     # the optimizers were restored: Adam's step counts went on from the killed run's (each resumed
     # update takes >= 1 minibatch step per epoch; fresh optimizers would have started again from 0)
     epochs = final["config"]["loss"]["epochs"]
     for actor in ("action", "query"):
-        (before,), after = adam_at_kill[actor], _adam_steps(final, actor)
-        assert len(after) == 1 and after.pop() >= before + 2 * epochs, (actor, before, _adam_steps(final, actor))
+        (before,), after = adam_at_kill[actor], sorted(_adam_steps(final, actor))
+        assert len(after) == 1 and after[0] >= before + 2 * epochs, (actor, before, after)
 
 
 def test_resume_of_finished_run_trains_nothing(tmp_path, tiny_checkpoint):

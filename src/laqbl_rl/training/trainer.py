@@ -150,7 +150,7 @@ def _update(learner: _Learner, data, cfg: TrainConfig) -> dict[str, float]:
             learner.optim.step()
             for k in ("loss_objective", "loss_critic", "loss_entropy", "entropy", "clip_fraction", "kl_approx"):
                 if k in out.keys():
-                    sums[k] = sums.get(k, 0.0) + float(out[k].mean())
+                    sums[k] = sums.get(k, 0.0) + float(out[k].detach().mean())
             sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad)
             count += 1
     return {k: v / max(count, 1) for k, v in sums.items()}
