@@ -6,7 +6,6 @@ import itertools
 import json
 import math
 import os
-import pickle
 import signal
 import subprocess
 import sys
@@ -145,6 +144,15 @@ def test_recipe_unknown_method_fails_with_config_error(tmp_path):
 
 # -- checkpoints ------------------------------------------------------------------------------------
 
+class _SaveFailed(Exception):
+    pass
+
+
+class _Unpicklable:
+    def __reduce__(self):
+        raise _SaveFailed("cannot pickle this")
+
+
 def test_save_checkpoint_is_atomic(tmp_path):
     folder = tmp_path / "run"
     path = folder / "checkpoint.pt"
@@ -154,9 +162,9 @@ def test_save_checkpoint_is_atomic(tmp_path):
     assert [p.name for p in folder.iterdir()] == ["checkpoint.pt"]
     state = load_checkpoint(path)
     assert state["frames"] == 2 and state["w"].tolist() == [0, 1, 2, 3]
-    # a save that fails midway (unpicklable state) leaves the previous checkpoint intact and no temp file
-    with pytest.raises(pickle.PicklingError):
-        save_checkpoint(path, {"frames": 3, "w": torch.zeros(10_000), "bad": lambda: None})
+    # a save that fails midway (bytes already written) leaves the previous checkpoint intact, no temp file
+    with pytest.raises(_SaveFailed):
+        save_checkpoint(path, {"frames": 3, "w": torch.zeros(10_000), "bad": _Unpicklable()})
     assert [p.name for p in folder.iterdir()] == ["checkpoint.pt"]
     assert load_checkpoint(path)["frames"] == 2
 

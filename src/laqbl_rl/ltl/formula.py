@@ -64,7 +64,7 @@ class Formula:
         size: number of nodes of the syntax tree.
     """
 
-    __slots__ = ("op", "args", "name", "size", "props", "__weakref__")
+    __slots__ = ("op", "args", "name", "size", "props", "_text", "__weakref__")
 
     op: str
     args: tuple["Formula", ...]
@@ -87,6 +87,7 @@ class Formula:
             object.__setattr__(f, "size", 1 + sum(a.size for a in args))
             props = frozenset((name,)) if op == "prop" else frozenset().union(*(a.props for a in args))
             object.__setattr__(f, "props", props)
+            object.__setattr__(f, "_text", None)
             _TABLE[key] = f
         return f
 
@@ -107,9 +108,13 @@ class Formula:
         return f"Formula({str(self)!r})"
 
     def __str__(self) -> str:
-        from .syntax import to_text
+        text = self._text
+        if text is None:  # computed once per formula (used as a sort key on the hot path)
+            from .syntax import to_text
 
-        return to_text(self)
+            text = to_text(self)
+            object.__setattr__(self, "_text", text)
+        return text
 
     # -- conversions ---------------------------------------------------------------------------------
     def to_tuple(self):

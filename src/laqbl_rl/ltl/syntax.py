@@ -158,7 +158,7 @@ def _prec(f: Formula) -> int:
 
 
 def _wrap(f: Formula, min_prec: int) -> str:
-    s = to_text(f)
+    s = str(f)  # cached per formula
     return s if _prec(f) >= min_prec else f"({s})"
 
 

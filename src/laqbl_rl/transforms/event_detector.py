@@ -88,6 +88,7 @@ class EventDetector(Transform):
         for gi, g in enumerate(groups):
             group_of[g] = gi
         self.register_buffer("group_of", group_of)
+        self._group_of_col = torch.cat([group_of, torch.tensor([-1])])  # plus the null column
         self.generator = torch.Generator().manual_seed(0 if seed is None else int(seed))
         self.confidence: torch.Tensor | None = None  # [B] per-episode p
         self.detector_kind: torch.Tensor | None = None  # [B]
@@ -138,17 +139,17 @@ class EventDetector(Transform):
             )
         b, n_props = labels.shape
         counts = labels.sum(-1)
-        if bool((counts > 1).any()):
+        if int(counts.max()) > 1:
             raise ValueError(
                 "EventDetector: more than one proposition is true in a state; the detector model "
                 "(paper Def. 1, sigma^p = {p}) needs at most one per step"
             )
-        has = counts > 0
-        true_idx = labels.to(torch.uint8).argmax(-1)
-        out = torch.zeros(b, n_props + 1)
-        out[:, n_props] = (~has).float()
-        out[has, true_idx[has]] = 1.0
-        group = torch.where(has, self.group_of[true_idx], -1)
+        # the column of the true event, the null column P where nothing holds
+        true_idx = torch.where(counts > 0, labels.to(torch.uint8).argmax(-1), n_props)
+        out = torch.nn.functional.one_hot(true_idx, n_props + 1).float()
+        if not self.groups:
+            return out
+        group = self._group_of_col[true_idx]
         for gi, members in enumerate(self.groups):
             rows = (group == gi).nonzero().squeeze(-1)
             if rows.numel() == 0:
