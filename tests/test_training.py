@@ -387,3 +387,36 @@ def test_evaluate_bad_option_exit_code_from_command_line():
              timeout=120)
     assert r.returncode == 2
     assert "error: " in r.stderr and "p_expert must be a probability in [0, 1], got 1.5" in r.stderr
+
+
+def test_resume_drops_log_rows_logged_after_the_checkpoint(tmp_path):
+    """Updates logged after the last checkpoint are redone on resume: their rows must not stay twice."""
+    from laqbl_rl.training.logging import truncate_csv_logs
+
+    scalars = tmp_path / "logs" / "scalars" / "action"
+    scalars.mkdir(parents=True)
+    (scalars / "loss.csv").write_text("1024,0.5\n2048,0.4\n3072,0.3\n")
+    (tmp_path / "logs" / "scalars" / "return_mean.csv").write_text("1024,0.1\n2048,0.2\n3072,0.3\n")
+    truncate_csv_logs(tmp_path, 2048)
+    assert (scalars / "loss.csv").read_text() == "1024,0.5\n2048,0.4\n"
+    assert (tmp_path / "logs" / "scalars" / "return_mean.csv").read_text() == "1024,0.1\n2048,0.2\n"
+
+
+def test_checkpoint_file_mode_follows_umask(tmp_path):
+    import os
+
+    from laqbl_rl.training.checkpoint import save_checkpoint
+
+    old = os.umask(0o022)
+    try:
+        save_checkpoint(tmp_path / "c.pt", {"x": 1})
+    finally:
+        os.umask(old)
+    assert (tmp_path / "c.pt").stat().st_mode & 0o777 == 0o644
+
+
+def test_boolean_is_not_an_integer():
+    from laqbl_rl.training.config import ConfigError, from_dict
+
+    with pytest.raises(ConfigError, match="env.num_envs"):
+        from_dict({"env": {"num_envs": True}})

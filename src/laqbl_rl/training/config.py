@@ -138,6 +138,8 @@ def _coerce(value, typ, path):
         raise ConfigError(f"{path} must be true/false, got {value!r}")
     if typ is str:
         return str(value)
+    if isinstance(value, bool):
+        raise ConfigError(f"{path} must be a {typ.__name__}, got the boolean {value!r}")
     try:
         out = typ(value)
     except (TypeError, ValueError):

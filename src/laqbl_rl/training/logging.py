@@ -4,7 +4,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["make_logger"]
+__all__ = ["make_logger", "truncate_csv_logs"]
+
+
+def truncate_csv_logs(run_dir: Path, last_step: int) -> None:
+    """Drop CSV rows logged after ``last_step`` (the resumed checkpoint's frame count): the updates
+    between the last checkpoint and a kill are trained and logged again after resuming."""
+    for path in (Path(run_dir) / "logs" / "scalars").rglob("*.csv"):
+        lines = path.read_text().splitlines(keepends=True)
+        kept = [line for line in lines if line.strip() and float(line.split(",", 1)[0]) <= last_step]
+        if len(kept) != len(lines):
+            tmp = path.with_suffix(".csv.tmp")
+            tmp.write_text("".join(kept))
+            tmp.replace(path)
 
 
 def make_logger(cfg, run_dir: Path):

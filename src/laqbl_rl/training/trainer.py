@@ -27,7 +27,7 @@ from ..models.phase_policy import PhaseGatedPolicy
 from .advantage import decision_point_gae
 from .checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from .config import TrainConfig, to_dict
-from .logging import make_logger
+from .logging import make_logger, truncate_csv_logs
 
 __all__ = ["train", "make_env_for", "build_models", "AgentModels"]
 
@@ -176,6 +176,8 @@ def train(cfg: TrainConfig) -> dict:
         for ln in learners:
             ln.optim.load_state_dict(state["optimizers"][ln.key])
         set_rng_state(state["rng"])
+    if state is not None and cfg.logger.backend == "csv":
+        truncate_csv_logs(run_dir, frames)
     logger = make_logger(cfg, run_dir)
     print(f"[laqbl_rl] run {cfg.run_name}: logs in {run_dir} ({cfg.logger.backend}), checkpoint {ckpt_path}"
           + (f", resumed at {frames} frames" if state is not None else ""), flush=True)
@@ -186,7 +188,7 @@ def train(cfg: TrainConfig) -> dict:
         return metrics_out
     collector = Collector(env, models.policy, frames_per_batch=cfg.collector.frames_per_batch,
                           total_frames=math.ceil(remaining / cfg.collector.frames_per_batch)
-                          * cfg.collector.frames_per_batch)
+                          * cfg.collector.frames_per_batch, auto_register_policy_transforms=False)
     bar = _progress(cfg, frames)
     t_last = time.perf_counter()
 
