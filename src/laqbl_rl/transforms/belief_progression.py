@@ -90,7 +90,7 @@ class BeliefProgression(Transform):
         self.rng = random.Random(0 if seed is None else int(seed))
         self._sigma = [frozenset((p,)) for p in self.propositions] + [EMPTY]  # sigma^p per column of O
         self.episodes: list[EpisodeBelief] = []
-        self._stable: list[bool] = []  # belief and truth unchanged by null progression
+        self._stable: list[bool] = []  # per env: belief and truth unchanged by null progression
         self._belief_buffers: dict[str, torch.Tensor] = {}
 
     # -- state per env -----------------------------------------------------------------------------
@@ -163,43 +163,44 @@ class BeliefProgression(Transform):
         if queried is None:
             queried = torch.ones(b, dtype=torch.bool)
         is_null = evidence[:, n_props] >= 1.0
-        stable = torch.tensor(self._stable, dtype=torch.bool)
-        todo = (~(is_null & stable)).nonzero().squeeze(-1).tolist()
+        stable_t = torch.tensor(self._stable, dtype=torch.bool)
+        todo = (~(is_null & stable_t)).nonzero().squeeze(-1).tolist()
 
-        term = [False] * b
-        reward = [0.0] * b
-        flags = {k: [False] * b for k in _BOOL_OUT}
+        ended: list[tuple[int, float, bool, bool, bool]] = []  # (env, reward, success, completed_u, truth_u)
         if todo:
             ev_rows = evidence[todo].tolist()
             truth_rows = (labels[todo] & queried[todo].unsqueeze(-1)).tolist()
             sigma, props = self._sigma, self.propositions
+            stable = self._stable
             for j, i in enumerate(todo):
-                row = ev_rows[j]
-                ev = [(sigma[c], o) for c, o in enumerate(row) if o > 0.0]
+                ev = [(sigma[c], o) for c, o in enumerate(ev_rows[j]) if o > 0.0]
                 truth = frozenset(props[c] for c, t in enumerate(truth_rows[j]) if t)
                 ep = self.episodes[i]
                 out = ep.step(ev, truth, self.rng)
                 if out.changed:
                     self._encode_row(i)
                 # a null step that changed nothing: skip this env on null steps until evidence arrives
-                self._stable[i] = (len(ev) == 1 and ev[0][0] is EMPTY and not out.changed and not truth
-                                   and progress(ep.truth, EMPTY) is ep.truth
-                                   and progress(ep.truth_u, EMPTY) is ep.truth_u)
+                stable[i] = (len(ev) == 1 and ev[0][0] is EMPTY and not out.changed and not truth
+                             and progress(ep.truth, EMPTY) is ep.truth
+                             and progress(ep.truth_u, EMPTY) is ep.truth_u)
                 if out.terminated:
-                    term[i] = True
-                    reward[i] = out.reward
-                    flags[keys.SUCCESS][i] = out.success
-                    flags[keys.COMPLETED_UNCERTAIN][i] = out.completed_uncertain
-                    flags[keys.TRUTH_UNCERTAIN][i] = out.truth_uncertain
+                    ended.append((i, out.reward, out.success, out.completed_uncertain, out.truth_uncertain))
         self._write(next_tensordict)
-        term_t = torch.tensor(term).unsqueeze(-1)
+        reward = torch.zeros(b, 1)
+        term = torch.zeros(b, 1, dtype=torch.bool)
+        flags = {k: torch.zeros(b, dtype=torch.bool) for k in _BOOL_OUT}
+        if ended:
+            idx = torch.tensor([e[0] for e in ended])
+            reward[idx, 0] = torch.tensor([e[1] for e in ended])
+            term[idx] = True
+            for n, k in enumerate(_BOOL_OUT):  # SUCCESS, COMPLETED_UNCERTAIN, TRUTH_UNCERTAIN
+                flags[k][idx] = torch.tensor([e[2 + n] for e in ended])
         r = next_tensordict.get(keys.REWARD, None)
-        r_belief = torch.tensor(reward, dtype=torch.float32).unsqueeze(-1)
-        next_tensordict.set(keys.REWARD, r_belief if r is None else r + r_belief)
-        next_tensordict.set(keys.TERMINATED, next_tensordict.get(keys.TERMINATED) | term_t)
-        next_tensordict.set(keys.DONE, next_tensordict.get(keys.DONE) | term_t)
+        next_tensordict.set(keys.REWARD, reward if r is None else r + reward)
+        next_tensordict.set(keys.TERMINATED, next_tensordict.get(keys.TERMINATED) | term)
+        next_tensordict.set(keys.DONE, next_tensordict.get(keys.DONE) | term)
         for k in _BOOL_OUT:
-            next_tensordict.set(k, torch.tensor(flags[k]))
+            next_tensordict.set(k, flags[k])
         return next_tensordict
 
     # -- specs -------------------------------------------------------------------------------------
