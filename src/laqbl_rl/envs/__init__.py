@@ -1,24 +1,17 @@
-"""Environments: the batched grid world (``GridLTLEnv``) and factories returning a method's full stack."""
+"""Environments: the batched grid world (``GridLTLEnv``), the piping-inspection env (``PipeLTLEnv``, loaded
+lazily: ``import laqbl_rl.envs`` does not import ManiSkill) and factories returning a method's full stack."""
 
 from laqbl_rl.envs.factory import METHODS, make_grid_env, stack_transforms
 from laqbl_rl.envs.grid import GridLTLEnv
 
-__all__ = ["GridLTLEnv", "METHODS", "make_grid_env", "stack_transforms", "GridGymEnv"]
+__all__ = ["GridLTLEnv", "METHODS", "make_grid_env", "stack_transforms", "make_pipe_env", "PipeLTLEnv"]
+
+_LAZY = {"make_pipe_env": "laqbl_rl.envs.pipe_factory", "PipeLTLEnv": "laqbl_rl.envs.pipe"}
 
 
 def __getattr__(name):
-    if name == "GridGymEnv":
-        from laqbl_rl.envs.gym_adapter import GridGymEnv
+    if name in _LAZY:
+        import importlib
 
-        return GridGymEnv
-    raise AttributeError(f"module 'laqbl_rl.envs' has no attribute {name!r}")
-
-
-def _register_gymnasium() -> None:
-    import gymnasium
-
-    if "laqbl/Grid-v0" not in gymnasium.registry:
-        gymnasium.register(id="laqbl/Grid-v0", entry_point="laqbl_rl.envs.gym_adapter:GridGymEnv")
-
-
-_register_gymnasium()
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

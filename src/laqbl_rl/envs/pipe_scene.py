@@ -209,6 +209,13 @@ class PipeInspectionEnv(BaseEnv):
         self._build_dial(b)
         b.initial_pose = sapien.Pose()
         self.panel = b.build_static(name="pipe_panel")
+        room = self.scene.create_actor_builder()  # seen only by the overview camera
+        room.add_box_visual(sapien.Pose(p=[0.3, 0.0, -0.005]), [1.5, 1.5, 0.005], material=_mat((0.55, 0.55, 0.52)))
+        room.add_box_visual(sapien.Pose(p=[0.95, 0.0, 1.0]), [0.01, 1.5, 1.0], material=_mat((0.80, 0.78, 0.72)))
+        room.add_box_visual(sapien.Pose(p=[PANEL_X + 0.15, 0.0, 0.35]), [0.14, 0.2, 0.35],
+                            material=_mat((0.35, 0.37, 0.40)))  # the panel's stand
+        room.initial_pose = sapien.Pose()
+        self.room = room.build_static(name="room")
         nb = self.scene.create_actor_builder()
         length, width = 0.030, 0.0055
         # the needle: a kinematic actor rotating about its pivot (the dial centre), drawn along its local +z

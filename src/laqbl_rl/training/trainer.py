@@ -179,6 +179,7 @@ def train(cfg: TrainConfig) -> dict:
     if state is not None and cfg.logger.backend == "csv":
         truncate_csv_logs(run_dir, frames)
     logger = make_logger(cfg, run_dir)
+    _write_config(cfg, run_dir)
     print(f"[laqbl_rl] run {cfg.run_name}: logs in {run_dir} ({cfg.logger.backend}), checkpoint {ckpt_path}"
           + (f", resumed at {frames} frames" if state is not None else ""), flush=True)
 
@@ -224,6 +225,14 @@ def train(cfg: TrainConfig) -> dict:
         if bar is not None:
             bar.close()
     return metrics_out
+
+
+def _write_config(cfg: TrainConfig, run_dir: Path) -> None:
+    """Every hyperparameter of the run, next to its logs (``config.json``) and in the logger."""
+    import json
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(json.dumps(to_dict(cfg), indent=2))
 
 
 def _progress(cfg: TrainConfig, frames: int):
