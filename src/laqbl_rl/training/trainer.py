@@ -228,7 +228,7 @@ def train(cfg: TrainConfig) -> dict:
 
 
 def _write_config(cfg: TrainConfig, run_dir: Path) -> None:
-    """Every hyperparameter of the run, next to its logs (``config.json``) and in the logger."""
+    """Every hyperparameter of the run, next to its logs (``config.json``)."""
     import json
 
     run_dir.mkdir(parents=True, exist_ok=True)
