@@ -11,7 +11,7 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e '.[dev,pipe]'
 	touch $(STAMP)
 
 ## tests, including the smoke trainings of every method (tests/test_smoke.py)
@@ -39,3 +39,24 @@ train-grid: setup
 
 clean:
 	rm -rf runs outputs .pytest_cache
+
+# -- the pipe-inspection env (ManiSkill3/SAPIEN: the [pipe] extra and a Vulkan driver) -------------------------
+.PHONY: setup-pipe train-pipe bench-pipe pipe-mosaic
+
+## the [pipe] extra (also in `setup`; reinstalled here if a venv predates it) and, as root, the Vulkan driver
+## (scripts/install_vulkan.sh: Mesa lavapipe >= 24 from bookworm-backports; no-op when present or with NVIDIA)
+setup-pipe: setup
+	$(PY) -c "import mani_skill, sapien" 2>/dev/null || $(PY) -m pip install --quiet -e '.[dev,pipe]'
+	bash scripts/install_vulkan.sh
+
+## full default training of LAQBL on the pipe-inspection task (recipes/config_pipe.yaml); runs/ as train-grid
+train-pipe: setup-pipe
+	$(PY) recipes/train_pipe.py $(ARGS)
+
+## pipe env throughput: live rendering in one process and with worker processes, cached images
+bench-pipe: setup-pipe
+	$(PY) benchmarks/bench_pipe.py $(ARGS)
+
+## docs/pipe_mosaic.png: the hand camera's view of all 24 cells, gauge normal and abnormal
+pipe-mosaic: setup-pipe
+	$(PY) scripts/pipe_mosaic.py $(ARGS)

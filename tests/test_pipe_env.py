@@ -17,19 +17,18 @@ import pytest
 import torch
 from torchrl.envs.utils import check_env_specs, step_mdp
 
-import laqbl_rl.envs.pipe as pipe
-from laqbl_rl.envs import make_pipe_env
+from laqbl_rl.envs import make_pipe_env, pipe
 from laqbl_rl.envs.grid import AB_CELL, EMPTY
 from laqbl_rl.envs.pipe import (
+    DOWN,
     EVENT_LAYOUT,
     EVENTS,
     GAUGE_CELL,
     GRID_COLS,
     GRID_ROWS,
-    START_CELL,
-    DOWN,
     LEFT,
     RIGHT,
+    START_CELL,
     STAY,
     UP,
     PipeLTLEnv,
@@ -226,8 +225,8 @@ def test_same_seed_same_draws(table):
 
 
 @pytest.mark.parametrize("kwargs,exc", [
-    (dict(num_envs=0), ValueError), (dict(render="fast"), ValueError), (dict(num_workers=-1), ValueError),
-    (dict(max_steps=0), ValueError), (dict(seed=1.5), TypeError),
+    ({"num_envs": 0}, ValueError), ({"render": "fast"}, ValueError), ({"num_workers": -1}, ValueError),
+    ({"max_steps": 0}, ValueError), ({"seed": 1.5}, TypeError),
 ])
 def test_bad_arguments_raise(kwargs, exc):
     with pytest.raises(exc):
@@ -253,12 +252,11 @@ def test_images_of_different_cells_differ(table):
 
 
 def test_gauge_normal_and_abnormal_differ_at_the_gauge_cell(table):
-    diff = (table[0].float() - table[1].float()).abs().flatten(1).mean(1)  # [24]
-    assert diff[GAUGE_FLAT] > 3  # the needle moved by 155 degrees
-    assert int(diff.argmax()) == GAUGE_FLAT
-    far = [r * GRID_COLS + c for r in range(GRID_ROWS) for c in range(GRID_COLS)
-           if abs(r - GAUGE_CELL[0]) + abs(c - GAUGE_CELL[1]) > 1]
-    assert (diff[far] == 0).all()  # the needle is out of sight elsewhere
+    diff = (table[0].int() - table[1].int()).abs()  # [24, 3, 60, 80]
+    changed = (diff.amax(1) > 30).flatten(1).sum(1)  # pixels that changed clearly, per cell
+    assert changed[GAUGE_FLAT] > 60  # the needle swung by 155 degrees
+    others = [i for i in range(N_CELLS) if i != GAUGE_FLAT]
+    assert (diff[others] == 0).all()  # the needle is out of sight of every other cell
 
 
 def test_cached_images_equal_live_images(table):
@@ -275,8 +273,7 @@ def test_cached_images_equal_live_images(table):
         nl, nc = dl.step(per_env), dc.step(per_env)
         assert torch.equal(live.agent_pos, cache.agent_pos)
         assert torch.equal(nl[OBSERVATION], nc[OBSERVATION]), f"step {k}"
-    visited = {tuple(p) for p in live.agent_pos.tolist()}
-    assert visited  # the snake ended in the last cell
+    assert live.agent_pos[0].tolist() == [GRID_ROWS - 1, 0]  # the snake ended in the last cell: all visited
 
 
 def test_scene_renders_every_cell_as_the_table(scene, table):

@@ -86,6 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--p-expert", type=float, default=0.5)
     p.add_argument("--query-failure-prob", type=float, default=0.0)
     p.add_argument("--bonus", type=float, default=0.4)
+    p.add_argument("--render", default=None, choices=["live", "cache"],
+                   help="pipe env: render every step (live, the default) or look up the pre-rendered images")
+    p.add_argument("--num-workers", type=int, default=None, help="pipe env, render=live: render processes")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     return p
 
@@ -101,6 +104,12 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     options = dict(depth=args.depth, p_expert=args.p_expert, query_failure_prob=args.query_failure_prob,
                    bonus=args.bonus, map_seed=args.map_seed)
+    if args.env == "pipe":
+        options.update({k: v for k, v in (("render", args.render), ("num_workers", args.num_workers))
+                        if v is not None})
+    elif args.render is not None or args.num_workers is not None:
+        print("error: --render and --num-workers apply to --env pipe only", file=sys.stderr)
+        return 2
     num_envs = min(args.num_envs, args.episodes)
     try:
         if args.checkpoint is not None:

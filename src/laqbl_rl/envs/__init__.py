@@ -1,12 +1,22 @@
-"""Environments: the batched grid world (``GridLTLEnv``), the piping-inspection env (``PipeLTLEnv``, loaded
-lazily: ``import laqbl_rl.envs`` does not import ManiSkill) and factories returning a method's full stack."""
+"""Environments: the batched grid world (``GridLTLEnv``), the piping-inspection env (``PipeLTLEnv``) and
+factories returning a method's full stack. The pipe env and ``make_pipe_env`` load lazily: ``import
+laqbl_rl.envs`` does not import ManiSkill (it loads only when a pipe env renders)."""
 
 from laqbl_rl.envs.factory import METHODS, make_grid_env, stack_transforms
 from laqbl_rl.envs.grid import GridLTLEnv
 
-__all__ = ["GridLTLEnv", "METHODS", "make_grid_env", "stack_transforms", "make_pipe_env", "PipeLTLEnv"]
+__all__ = [
+    "METHODS",
+    "GridGymEnv",
+    "GridLTLEnv",
+    "PipeLTLEnv",
+    "make_grid_env",
+    "make_pipe_env",
+    "stack_transforms",
+]
 
-_LAZY = {"make_pipe_env": "laqbl_rl.envs.pipe_factory", "PipeLTLEnv": "laqbl_rl.envs.pipe"}
+_LAZY = {"GridGymEnv": "laqbl_rl.envs.gym_adapter", "make_pipe_env": "laqbl_rl.envs.pipe_factory",
+         "PipeLTLEnv": "laqbl_rl.envs.pipe"}
 
 
 def __getattr__(name):
@@ -14,4 +24,14 @@ def __getattr__(name):
         import importlib
 
         return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    raise AttributeError(f"module 'laqbl_rl.envs' has no attribute {name!r}")
+
+
+def _register_gymnasium() -> None:
+    import gymnasium
+
+    if "laqbl/Grid-v0" not in gymnasium.registry:
+        gymnasium.register(id="laqbl/Grid-v0", entry_point="laqbl_rl.envs.gym_adapter:GridGymEnv")
+
+
+_register_gymnasium()

@@ -15,7 +15,7 @@ import shutil
 import subprocess
 import threading
 import traceback
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -28,9 +28,21 @@ from laqbl_rl.keys import ACTION, DONE, LABELS, OBSERVATION, REWARD, STEP_COUNT,
 from .grid import AB_CELL, EMPTY, MOVES
 
 __all__ = [
-    "PipeLTLEnv", "RENDER_MODES", "GRID_ROWS", "GRID_COLS", "IMAGE_HEIGHT", "IMAGE_WIDTH", "EVENTS",
-    "EVENT_LAYOUT", "GAUGE_CELL", "START_CELL", "VulkanDriverError", "check_vulkan", "vulkan_fix_message",
+    "EVENTS",
+    "EVENT_LAYOUT",
+    "GAUGE_CELL",
+    "GRID_COLS",
+    "GRID_ROWS",
+    "IMAGE_HEIGHT",
+    "IMAGE_WIDTH",
+    "RENDER_MODES",
+    "START_CELL",
+    "PipeLTLEnv",
+    "VulkanDriverError",
+    "check_vulkan",
+    "default_render_backend",
     "render_cell_table",
+    "vulkan_fix_message",
 ]
 
 # -- the fixed layout (shared with pipe_scene.py, which draws it) ------------------------------------------
@@ -91,7 +103,7 @@ def vulkaninfo_summary() -> str:
     if exe is None:
         return ""
     try:
-        out = subprocess.run([exe, "--summary"], capture_output=True, text=True, timeout=30)
+        out = subprocess.run([exe, "--summary"], check=False, capture_output=True, text=True, timeout=30)
     except (OSError, subprocess.SubprocessError):
         return ""
     keep = ("deviceName", "driverInfo", "apiVersion")
@@ -134,6 +146,29 @@ def check_vulkan(device: str = "cpu") -> None:
     _vulkan_ok.add(device)
 
 
+def default_render_backend() -> str:
+    """ManiSkill's ``render_backend`` for the scene: ``"cpu"`` (lavapipe) when SAPIEN can render there, else
+    ``"gpu"`` when an NVIDIA Vulkan driver can (a GPU machine without lavapipe; untested here), else the
+    CPU check's :class:`VulkanDriverError`."""
+    try:
+        check_vulkan("cpu")
+        return "cpu"
+    except VulkanDriverError as cpu_error:
+        try:
+            check_vulkan("cuda")
+        except Exception:  # noqa: BLE001 - no CUDA device either: report the CPU driver's problem
+            raise cpu_error from None
+        return "gpu"
+
+
+def _resolve(scene_kwargs: dict | None) -> dict:
+    """The scene's kwargs with the render backend chosen (checks the Vulkan driver)."""
+    kwargs = dict(scene_kwargs or {})
+    if "render_backend" not in kwargs:
+        kwargs["render_backend"] = default_render_backend()
+    return kwargs
+
+
 def _import_scene():
     try:
         from . import pipe_scene
@@ -152,10 +187,10 @@ _SCENE_LOCK = threading.Lock()
 
 def _shared_scene(scene_kwargs: dict):
     """This process's ManiSkill scene (one per kwargs): start-up costs seconds, so every env shares it."""
+    scene_kwargs = _resolve(scene_kwargs)
     key = tuple(sorted(scene_kwargs.items()))
     with _SCENE_LOCK:
         if key not in _SHARED_SCENES:
-            check_vulkan()
             scene = _import_scene().make_scene(**scene_kwargs)
             scene.render_hand_camera()  # compiles the shaders now (seconds on lavapipe), not at the first step
             _SHARED_SCENES[key] = scene
@@ -189,8 +224,7 @@ def _worker_main(conn, scene_kwargs: dict) -> None:
     """A render worker: one ManiSkill scene; answers ("render", cells, abnormal) with images [n, 60, 80, 3]."""
     try:
         torch.set_num_threads(1)
-        check_vulkan()
-        scene = _import_scene().make_scene(**scene_kwargs)
+        scene = _import_scene().make_scene(**_resolve(scene_kwargs))
         scene.render_hand_camera()
         conn.send(("ready",))
     except BaseException as e:  # noqa: BLE001 - every failure goes back to the parent
@@ -226,7 +260,7 @@ class _WorkerPool:
     """
 
     def __init__(self, num_workers: int, scene_kwargs: dict, start_timeout: float = 900.0):
-        check_vulkan()  # fail here, clearly, before spawning anything
+        scene_kwargs = _resolve(scene_kwargs)  # fails here, clearly, before spawning anything
         ctx = mp.get_context("spawn")
         self.conns, self.procs = [], []
         try:
@@ -296,7 +330,7 @@ def render_cell_table(num_workers: int = 0, scene_kwargs: dict | None = None) ->
     gauge normal (index 0) and abnormal (index 1). Rendered once per process (memoised), with the
     in-process scene (``num_workers=0``) or spread over worker processes that end afterwards.
     """
-    scene_kwargs = dict(scene_kwargs or {})
+    scene_kwargs = _resolve(scene_kwargs)
     key = tuple(sorted(scene_kwargs.items()))
     if key not in _CELL_TABLES:
         cells = [c for _ in range(2) for c in range(N_CELLS)]

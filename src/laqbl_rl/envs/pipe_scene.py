@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import colorsys
 import math
-import os
+from typing import ClassVar
 
 import numpy as np
 import sapien
@@ -71,8 +71,16 @@ from .pipe import (
     vulkan_fix_message,
 )
 
-__all__ = ["ENV_ID", "PipeInspectionEnv", "make_scene", "cell_target", "EVENTS", "EVENT_LAYOUT", "GAUGE_CELL",
-           "START_CELL"]
+__all__ = [
+    "ENV_ID",
+    "EVENTS",
+    "EVENT_LAYOUT",
+    "GAUGE_CELL",
+    "START_CELL",
+    "PipeInspectionEnv",
+    "cell_target",
+    "make_scene",
+]
 
 ENV_ID = "laqbl/PipeInspection-v0"
 
@@ -156,7 +164,7 @@ class PipeInspectionEnv(BaseEnv):
     * :attr:`cell_qpos` float [4, 6, 9]: the joint positions of every cell (arm + fingers).
     """
 
-    SUPPORTED_ROBOTS = ["panda"]
+    SUPPORTED_ROBOTS: ClassVar[list] = ["panda"]
 
     def __init__(self, *args, robot_uids="panda", gauge: str = "normal", **kwargs):
         kwargs.setdefault("sim_backend", "cpu")
@@ -190,7 +198,7 @@ class PipeInspectionEnv(BaseEnv):
 
     @property
     def _default_human_render_camera_configs(self):
-        pose = sapien_utils.look_at(eye=[-0.55, 0.85, 1.45], target=[0.45, 0.0, 0.78])
+        pose = sapien_utils.look_at(eye=[-0.5, 0.45, 1.4], target=[0.55, -0.02, 0.82])
         return [CameraConfig("render_camera", pose=pose, width=320, height=240, fov=0.9, near=0.01, far=10.0)]
 
     def _load_agent(self, options: dict):
@@ -212,12 +220,13 @@ class PipeInspectionEnv(BaseEnv):
         room = self.scene.create_actor_builder()  # seen only by the overview camera
         room.add_box_visual(sapien.Pose(p=[0.3, 0.0, -0.005]), [1.5, 1.5, 0.005], material=_mat((0.55, 0.55, 0.52)))
         room.add_box_visual(sapien.Pose(p=[0.95, 0.0, 1.0]), [0.01, 1.5, 1.0], material=_mat((0.80, 0.78, 0.72)))
+        room.add_box_visual(sapien.Pose(p=[-0.3, -1.2, 1.0]), [1.3, 0.01, 1.0], material=_mat((0.72, 0.72, 0.68)))
         room.add_box_visual(sapien.Pose(p=[PANEL_X + 0.15, 0.0, 0.35]), [0.14, 0.2, 0.35],
                             material=_mat((0.35, 0.37, 0.40)))  # the panel's stand
         room.initial_pose = sapien.Pose()
         self.room = room.build_static(name="room")
         nb = self.scene.create_actor_builder()
-        length, width = 0.030, 0.0055
+        length, width = 0.032, 0.0068
         # the needle: a kinematic actor rotating about its pivot (the dial centre), drawn along its local +z
         nb.add_box_visual(sapien.Pose(p=[0.0, 0.0, length / 2 - 0.006]), [0.0015, width / 2, length / 2],
                           material=_mat(COLOURS["needle"]))
@@ -486,7 +495,7 @@ class PipeInspectionEnv(BaseEnv):
         return rgb[0].cpu().numpy() if isinstance(rgb, torch.Tensor) else np.asarray(rgb)[0]
 
     def render_overview(self) -> np.ndarray:
-        """uint8 [240, 320, 3]: the scene from behind the arm's left shoulder, the arm visible."""
+        """uint8 [240, 320, 3]: the scene from behind and above the arm, the arm visible."""
         self._set_robot_visible(True)
         img = self.render_rgb_array("render_camera")
         return img[0].cpu().numpy() if isinstance(img, torch.Tensor) else np.asarray(img)[0]
@@ -508,5 +517,4 @@ def make_scene(**kwargs) -> PipeInspectionEnv:
     import gymnasium as gym
 
     check_vulkan("cuda" if str(kwargs.get("render_backend", "cpu")).startswith(("gpu", "cuda")) else "cpu")
-    os.environ.setdefault("MS_RENDERER_LOG_LEVEL", "warn")
     return gym.make(ENV_ID, **kwargs).unwrapped

@@ -35,6 +35,8 @@ class EnvConfig:
     max_support: int = 8  #: K
     max_nodes: int = 64  #: N
     new_map_each_episode: bool = False
+    render: str = "live"  #: pipe only: live (render every step) | cache (48 images rendered once; exact)
+    num_workers: int = 0  #: pipe only: render processes for render=live (0: in the collector's process)
 
 
 @dataclass
@@ -107,6 +109,12 @@ class TrainConfig:
         if self.collector.frames_per_batch % self.env.num_envs:
             raise ConfigError(f"collector.frames_per_batch ({self.collector.frames_per_batch}) must be a multiple "
                               f"of env.num_envs ({self.env.num_envs})")
+        if self.env.render not in ("live", "cache"):
+            raise ConfigError(f"env.render={self.env.render!r}: choose live or cache")
+        if self.env.name == "pipe" and self.env.new_map_each_episode:
+            raise ConfigError("env.new_map_each_episode=true: the pipe env's layout is fixed")
+        if self.env.num_workers < 0:
+            raise ConfigError(f"env.num_workers must be >= 0, got {self.env.num_workers}")
         if self.logger.backend not in ("csv", "tensorboard", "none"):
             raise ConfigError(f"logger.backend={self.logger.backend!r}: choose csv, tensorboard or none")
         return self

@@ -46,6 +46,8 @@ def make_env_for(cfg: TrainConfig, num_envs: int, seed: int, **overrides):
     from ..envs import make_pipe_env
 
     options.pop("new_map_each_episode", None)
+    options.setdefault("render", e.render)
+    options.setdefault("num_workers", e.num_workers)
     return make_pipe_env(num_envs, cfg.method, seed, **options)
 
 

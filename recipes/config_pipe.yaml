@@ -1,0 +1,65 @@
+# LAQBL on the piping-inspection task (paper Section VI.C, "Piping Inspection by Robot Arm"): a Panda's hand
+# camera (80x60 RGB) over a 6x4 grid of viewpoints in front of a pipe panel (ManiSkill3/SAPIEN;
+# laqbl_rl.envs.pipe). Same groups and keys as config_grid.yaml, plus env.render / env.num_workers.
+# Override anything from the command line:
+#   make train-pipe ARGS="seed=3 method=ltl2action collector.total_frames=2000000"
+# Needs the [pipe] extra and a Vulkan driver: `make train-pipe` installs both (make setup-pipe).
+# Keys not listed here are rejected (Hydra struct mode, then laqbl_rl.training.config.from_dict).
+seed: 0
+method: ours            # ours | ltl2action | regular_query | query_action
+threads: 1              # torch intra-op threads
+resume: false           # continue from <logger.log_dir>/<run name>/checkpoint.pt
+
+env:
+  name: pipe
+  num_envs: 16          # envs in the collector's batched env (LTL2Action: 16 processes)
+  max_steps: 200        # episode length; move and query steps both count (paper)
+  depth: "2-4"          # task depth (paper: the navigation task's space, with normal/abnormal as a/b)
+  detector: expert_beginner
+  p_expert: 0.5         # paper Fig. 3(b) / Table I
+  p_high: 0.95
+  p_low: 0.5
+  query_failure_prob: 0.1
+  bonus: 0.4            # r~
+  max_support: 8        # K
+  max_nodes: 64         # N
+  new_map_each_episode: false   # the pipe layout is fixed (true is rejected)
+  render: live          # live: render the scene at every step (the arm moves to the cell); cache: the 24 cells
+                        # x 2 gauge readings rendered once, then looked up -- exact, the scene is static
+                        # (tests check cached == live), and about 50x faster on this CPU
+  num_workers: 2        # render processes for render=live (the CPU backend runs one ManiSkill env per process)
+
+collector:
+  frames_per_batch: 2048  # 16 envs x 128 steps
+  total_frames: 20000000  # the grid's budget (the paper gives none for the pipe task)
+
+loss:
+  gamma: 0.94
+  lmbda: 0.95
+  clip_epsilon: 0.2
+  clip_value: true
+  entropy_coeff: 0.01
+  critic_coeff: 0.5
+  normalize_advantage: false
+  epochs: 4
+  minibatch_size: 256
+
+optim:
+  lr: 0.0003
+  eps: 1.0e-8
+  max_grad_norm: 0.5
+
+logger:
+  backend: csv          # csv | tensorboard | none
+  log_dir: runs
+  exp_name: ""          # default: <env>_<method>_seed<seed>
+  log_interval: 1
+  checkpoint_interval: 10
+  progress_bar: true
+
+hydra:
+  run:
+    dir: ${logger.log_dir}/hydra/${now:%Y-%m-%d_%H-%M-%S}
+  output_subdir: null
+  job:
+    chdir: false
