@@ -25,13 +25,14 @@ smoke: setup
 lint: setup
 	$(PY) -m ruff check src tests recipes benchmarks
 
-## throughput figures: LTL core, env stack, models, end-to-end training
-bench: setup
+## throughput figures: LTL core, grid env and full stack, models, end-to-end training, pipe env
+bench: setup-pipe
 	$(PY) benchmarks/bench_ltl.py
 	$(PY) benchmarks/bench_grid_env.py
 	$(PY) benchmarks/bench_stack.py
 	$(PY) benchmarks/bench_models.py
 	$(PY) benchmarks/bench_train.py
+	$(PY) benchmarks/bench_pipe.py
 
 ## the main job: full default training of LAQBL ("ours") on the grid; logs and checkpoint under runs/
 train-grid: setup

@@ -1,5 +1,6 @@
 """End-to-end training throughput of ``ours`` at the default config (collection + PPO update), with the
-split between collection, the GNN (R-GCN forward/backward, wherever it runs) and the rest.
+split between the PPO update, everything outside it (collection, advantages), and the R-GCN's forward
+passes (wherever they run; its backward is part of the update).
 
 Usage: .venv/bin/python benchmarks/bench_train.py [--frames 10240] [--method ours]
 """
@@ -23,25 +24,16 @@ def main() -> None:
     p.add_argument("--frames", type=int, default=10240)
     p.add_argument("--method", default="ours")
     args = p.parse_args()
-    acc = {"collection": 0.0, "gnn": 0.0, "update": 0.0}
+    acc = {"gnn": 0.0, "update": 0.0}
 
     gnn_forward = RGCNRootEncoder.forward
 
-    def timed_gnn(self, graphs):
+    def timed_gnn(self, graphs):  # forward passes only (collection, advantages, PPO minibatches)
         t = time.perf_counter()
-        out = gnn_forward(self, graphs)
-        if out.requires_grad:  # time its backward too
-            t_fwd = time.perf_counter() - t
-
-            def hook(grad, t_fwd=t_fwd):
-                acc["gnn"] += 0.0
-                return grad
-
-            out.register_hook(hook)
-            acc["gnn"] += t_fwd
-        else:
+        try:
+            return gnn_forward(self, graphs)
+        finally:
             acc["gnn"] += time.perf_counter() - t
-        return out
 
     RGCNRootEncoder.forward = timed_gnn
     update = trainer_module._update
@@ -66,8 +58,7 @@ def main() -> None:
     print(f"  {args.frames / wall:,.0f} frames/s  (wall {wall:.1f} s, incl. start-up)")
     print(f"  PPO update (advantages excluded): {100 * acc['update'] / wall:.0f}% of wall")
     print(f"  R-GCN forward passes (collection + update; backward not included): {100 * acc['gnn'] / wall:.0f}%")
-    print(f"  everything else (env stack, collector, CNN, heads, advantages, backward): "
-          f"{100 * (wall - acc['update']) / wall:.0f}% outside the update")
+    print(f"  collection + advantages + logging (outside the PPO update): {100 * (wall - acc['update']) / wall:.0f}%")
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ G, L = 0.9, 0.8
 
 
 def _run(reward, done, own, value, next_value, next_own):
-    t = lambda x, dt=torch.float32: torch.tensor([x], dtype=dt)  # noqa: E731
+    t = lambda x, dt=torch.float32: torch.tensor([x], dtype=dt)
     return decision_point_gae(t(reward), t(done, torch.bool), t(own, torch.bool), t(value),
                               torch.tensor([next_value]), torch.tensor([next_own]), G, L)
 

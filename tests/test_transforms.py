@@ -423,7 +423,7 @@ def test_regular_query():
     assert isinstance(env.transform[1], QueryTurns) and not env.transform[1].query_policy
     drv = Driver(env)
     drv.reset()
-    for t in range(10):
+    for t in range(10):  # noqa: B007  (t is checked after the loop)
         phase = int(drv.td[keys.PHASE][0])
         before = env.base_env.agent_pos
         nxt = drv.step(RIGHT)

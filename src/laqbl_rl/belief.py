@@ -31,13 +31,13 @@ nothing disappears silently.
 from __future__ import annotations
 
 import random
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Sequence
 
 from .ltl import FALSE, TRUE, Formula, parse, progress
 from .ltl.samplers import Task
 
-__all__ = ["Belief", "EpisodeBelief", "StepOutcome", "DEFAULT_MAX_SUPPORT", "EMPTY"]
+__all__ = ["DEFAULT_MAX_SUPPORT", "EMPTY", "Belief", "EpisodeBelief", "StepOutcome"]
 
 DEFAULT_MAX_SUPPORT = 8
 EMPTY: frozenset = frozenset()
@@ -54,7 +54,7 @@ class Belief:
         max_support: K, the support cap.
     """
 
-    __slots__ = ("weights", "max_support", "pruned_mass", "pruned_branches")
+    __slots__ = ("max_support", "pruned_branches", "pruned_mass", "weights")
 
     def __init__(self, formula: Formula, uncertain: Formula = FALSE, max_support: int = DEFAULT_MAX_SUPPORT):
         if max_support < 1:
@@ -148,7 +148,7 @@ class Belief:
         }
 
     @classmethod
-    def from_state(cls, state: dict) -> "Belief":
+    def from_state(cls, state: dict) -> Belief:
         b = cls(TRUE, FALSE, state["max_support"])
         b.weights = {(parse(f), parse(u)): float(w) for f, u, w in state["branches"]}
         b.pruned_mass = float(state["pruned_mass"])
@@ -178,7 +178,7 @@ class EpisodeBelief:
         most_likely: the LTL2Action baseline: keep only the most likely progression.
     """
 
-    __slots__ = ("task", "belief", "truth", "truth_u", "bonus", "most_likely")
+    __slots__ = ("belief", "bonus", "most_likely", "task", "truth", "truth_u")
 
     def __init__(self, task: Task, bonus: float = 0.4, max_support: int = DEFAULT_MAX_SUPPORT,
                  most_likely: bool = False):
@@ -220,7 +220,7 @@ class EpisodeBelief:
         }
 
     @classmethod
-    def from_state(cls, state: dict) -> "EpisodeBelief":
+    def from_state(cls, state: dict) -> EpisodeBelief:
         e = cls(Task(parse(state["formula"]), parse(state["uncertain"])), state["bonus"],
                 most_likely=state["most_likely"])
         e.belief = Belief.from_state(state["belief"])

@@ -125,7 +125,7 @@ def main(argv=None) -> int:
             if kind == "scripted":
                 policy = ScriptedPolicy(env, behaviour)
             elif kind == "random":
-                policy = lambda td: env.rand_action(td)  # noqa: E731
+                policy = lambda td: env.rand_action(td)
             else:
                 raise ValueError(f"unknown policy {args.policy!r}; use scripted:<name> or random")
             name = args.policy

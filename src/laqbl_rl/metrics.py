@@ -66,7 +66,7 @@ class EpisodeMetrics:
         take = done if self.quota is None else done & (self._count < self.quota)
         idx = take.nonzero().squeeze(-1)
         if idx.numel():
-            g = lambda k: nxt.get(k).reshape(self.num_envs)[idx]  # noqa: E731
+            g = lambda k: nxt.get(k).reshape(self.num_envs)[idx]
             e = self.episodes
             e["return"] += self._ret[idx].tolist()
             e["length"] += g(keys.STEP_COUNT).tolist()
@@ -92,7 +92,7 @@ class EpisodeMetrics:
         if n == 0:
             return {"episodes": 0}
         ret = torch.tensor(e["return"], dtype=torch.float64)
-        mean = lambda xs: float(sum(xs)) / len(xs) if xs else math.nan  # noqa: E731
+        mean = lambda xs: float(sum(xs)) / len(xs) if xs else math.nan
         correct = []
         for reactive, kind, failed, term in zip(e["reactive"], e["kind"], e["failed"], e["terminated"]):
             completed = term and not failed  # the belief decided (not a timeout, not a failure)

@@ -12,22 +12,22 @@ from __future__ import annotations
 
 import re
 import weakref
-from typing import Iterator
+from collections.abc import Iterator
 
 __all__ = [
-    "Formula",
-    "TRUE",
     "FALSE",
-    "prop",
-    "neg",
-    "conj",
-    "disj",
-    "next_",
-    "eventually",
-    "always",
-    "until",
     "OPERATORS",
     "PROPOSITION_NAME",
+    "TRUE",
+    "Formula",
+    "always",
+    "conj",
+    "disj",
+    "eventually",
+    "neg",
+    "next_",
+    "prop",
+    "until",
 ]
 
 #: operator name -> arity; ``prop`` carries a name instead of arguments.
@@ -51,7 +51,7 @@ RESERVED = frozenset({"true", "false", "X", "F", "G", "U", "True", "False"})
 
 # Weak values: a formula nobody holds is forgotten. A key holds the ids of the arguments, which the
 # (live) formula keeps alive, so an id is never reused while its entry exists.
-_TABLE: "weakref.WeakValueDictionary[tuple, Formula]" = weakref.WeakValueDictionary()
+_TABLE: weakref.WeakValueDictionary[tuple, Formula] = weakref.WeakValueDictionary()
 
 
 class Formula:
@@ -64,10 +64,10 @@ class Formula:
         size: number of nodes of the syntax tree.
     """
 
-    __slots__ = ("op", "args", "name", "size", "props", "_text", "__weakref__")
+    __slots__ = ("__weakref__", "_text", "args", "name", "op", "props", "size")
 
     op: str
-    args: tuple["Formula", ...]
+    args: tuple[Formula, ...]
     name: str | None
     size: int
     props: frozenset[str]
@@ -76,7 +76,7 @@ class Formula:
         raise TypeError("build formulas with laqbl_rl.ltl.parse or the constructors (prop, conj, ...)")
 
     @classmethod
-    def _make(cls, op: str, args: tuple["Formula", ...] = (), name: str | None = None) -> "Formula":
+    def _make(cls, op: str, args: tuple[Formula, ...] = (), name: str | None = None) -> Formula:
         key = (op, name, *map(id, args))
         f = _TABLE.get(key)
         if f is None:
@@ -131,7 +131,7 @@ class Formula:
     def is_constant(self) -> bool:
         return self.op in ("true", "false")
 
-    def subformulas(self) -> Iterator["Formula"]:
+    def subformulas(self) -> Iterator[Formula]:
         """Pre-order traversal (root first, then arguments left to right)."""
         stack = [self]
         while stack:

@@ -26,20 +26,21 @@ Everything is memoised: a repeated progression is one dict lookup. The caches ar
 
 from __future__ import annotations
 
-from typing import AbstractSet, Iterable
+from collections.abc import Iterable
+from collections.abc import Set as AbstractSet
 
 from .formula import FALSE, TRUE, Formula, always, conj, disj, eventually, neg, next_, until
 
 __all__ = [
+    "CACHE_LIMIT",
+    "CoSafeError",
+    "and_",
+    "clear_caches",
+    "implies",
+    "or_",
     "progress",
     "progress_trace",
     "simplify",
-    "implies",
-    "CoSafeError",
-    "and_",
-    "or_",
-    "CACHE_LIMIT",
-    "clear_caches",
 ]
 
 CACHE_LIMIT = 2_000_000

@@ -9,21 +9,21 @@ cell), which the r~ bonus and the reactivity metric need.
 from __future__ import annotations
 
 import random
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from math import comb, perm
-from typing import Callable, Sequence
 
 from .formula import FALSE, Formula, conj, disj, eventually, neg, prop, until
 from .syntax import parse
 
 __all__ = [
+    "SECTION_VA_TASKS",
+    "EventuallyTaskSampler",
+    "FixedTaskSampler",
+    "GridTaskSampler",
     "Task",
     "TaskSampler",
-    "GridTaskSampler",
-    "FixedTaskSampler",
     "UntilTaskSampler",
-    "EventuallyTaskSampler",
-    "SECTION_VA_TASKS",
     "make_sampler",
     "parse_depth",
 ]

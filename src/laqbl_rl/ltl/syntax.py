@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from .formula import FALSE, TRUE, Formula, always, conj, disj, eventually, neg, next_, prop, until
 
-__all__ = ["parse", "to_text", "LTLSyntaxError"]
+__all__ = ["LTLSyntaxError", "parse", "to_text"]
 
 
 class LTLSyntaxError(ValueError):

@@ -93,7 +93,6 @@ class StateBeliefEncoder(nn.Module):
 
     def _forget(self, grad):
         self._last = None
-        return None
 
 
 class _Head(nn.Module):

@@ -2,4 +2,4 @@
 
 from .scripted import SCRIPTED_POLICIES, ScriptedPolicy, sequences
 
-__all__ = ["ScriptedPolicy", "SCRIPTED_POLICIES", "sequences"]
+__all__ = ["SCRIPTED_POLICIES", "ScriptedPolicy", "sequences"]

@@ -27,7 +27,7 @@ from .. import keys
 from ..ltl import Formula
 from ..transforms import BeliefProgression
 
-__all__ = ["ScriptedPolicy", "SCRIPTED_POLICIES", "sequences"]
+__all__ = ["SCRIPTED_POLICIES", "ScriptedPolicy", "sequences"]
 
 SCRIPTED_POLICIES = ("through", "avoid", "reactive")
 UP, RIGHT, DOWN, LEFT = 0, 1, 2, 3
@@ -92,7 +92,8 @@ class ScriptedPolicy:
         u_seqs = [] if u.is_constant else sequences(u)
         others = [s for s in sequences(psi) if s not in u_seqs]
         started = [s for s in u_seqs if s[0] not in self.uncertain]  # the ab event was observed
-        go_through = self.behaviour == "through" or (self.behaviour == "reactive" and (not started or w >= self.confidence))
+        confident = not started or w >= self.confidence
+        go_through = self.behaviour == "through" or (self.behaviour == "reactive" and confident)
         if self.behaviour == "avoid" or not go_through:
             return min(others, key=len)[0]
         if started:

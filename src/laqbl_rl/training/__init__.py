@@ -5,5 +5,14 @@ from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .config import ConfigError, TrainConfig, from_dict, to_dict
 from .trainer import train
 
-__all__ = ["train", "TrainConfig", "from_dict", "to_dict", "ConfigError", "decision_point_gae",
-           "CheckpointError", "load_checkpoint", "save_checkpoint"]
+__all__ = [
+           "CheckpointError",
+           "ConfigError",
+           "TrainConfig",
+           "decision_point_gae",
+           "from_dict",
+           "load_checkpoint",
+           "save_checkpoint",
+           "to_dict",
+           "train",
+]

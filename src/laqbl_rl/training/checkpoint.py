@@ -14,8 +14,14 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["save_checkpoint", "load_checkpoint", "CheckpointError", "rng_state", "set_rng_state",
-           "load_policy_for_eval"]
+__all__ = [
+    "CheckpointError",
+    "load_checkpoint",
+    "load_policy_for_eval",
+    "rng_state",
+    "save_checkpoint",
+    "set_rng_state",
+]
 
 FORMAT = "laqbl_rl-checkpoint-v1"
 

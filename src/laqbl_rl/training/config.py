@@ -12,8 +12,17 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from typing import Any
 
-__all__ = ["TrainConfig", "EnvConfig", "CollectorConfig", "LossConfig", "OptimConfig", "LoggerConfig",
-           "from_dict", "to_dict", "ConfigError"]
+__all__ = [
+    "CollectorConfig",
+    "ConfigError",
+    "EnvConfig",
+    "LoggerConfig",
+    "LossConfig",
+    "OptimConfig",
+    "TrainConfig",
+    "from_dict",
+    "to_dict",
+]
 
 
 class ConfigError(ValueError):
@@ -91,7 +100,7 @@ class TrainConfig:
     def run_name(self) -> str:
         return self.logger.exp_name or f"{self.env.name}_{self.method}_seed{self.seed}"
 
-    def validate(self) -> "TrainConfig":
+    def validate(self) -> TrainConfig:
         from ..envs.factory import METHODS
 
         if self.method not in METHODS:
@@ -130,7 +139,6 @@ def _build(cls, data: dict[str, Any], path: str):
         raise ConfigError(f"unknown config key(s) {unknown}{where}; known keys: {sorted(known)}")
     kwargs = {}
     for name, value in data.items():
-        f = known[name]
         default = getattr(cls(), name)
         if is_dataclass(default):
             kwargs[name] = _build(type(default), value, f"{path}.{name}" if path else name)

@@ -29,7 +29,7 @@ from .checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_sta
 from .config import TrainConfig, to_dict
 from .logging import make_logger, truncate_csv_logs
 
-__all__ = ["train", "make_env_for", "build_models", "AgentModels"]
+__all__ = ["AgentModels", "build_models", "make_env_for", "train"]
 
 
 def make_env_for(cfg: TrainConfig, num_envs: int, seed: int, **overrides):
@@ -253,7 +253,8 @@ def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, c
     phase = batch.get(keys.PHASE, None)
     if phase is not None and keys.QUERY in batch.keys():
         on_query = phase == 1
-        out["train/query_rate"] = float((batch.get(keys.QUERY)[on_query] == 1).float().mean()) if on_query.any() else 0.0
+        queries = batch.get(keys.QUERY)[on_query]
+        out["train/query_rate"] = float((queries == 1).float().mean()) if on_query.any() else 0.0
     for key, terms in losses.items():
         for k, v in terms.items():
             out[f"{key}/{k}"] = v

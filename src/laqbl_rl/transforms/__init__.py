@@ -13,14 +13,14 @@ from .labels import LabelingFunction
 from .query import QueryAsAction, QueryTurns
 
 __all__ = [
-    "EventDetector",
-    "QueryTurns",
-    "QueryAsAction",
-    "BeliefProgression",
-    "LabelingFunction",
+    "ACCURACY",
+    "BEGINNER",
     "DETECTOR_KINDS",
     "EXPERT",
-    "BEGINNER",
-    "ACCURACY",
     "PERFECT",
+    "BeliefProgression",
+    "EventDetector",
+    "LabelingFunction",
+    "QueryAsAction",
+    "QueryTurns",
 ]

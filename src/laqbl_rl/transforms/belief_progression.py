@@ -34,10 +34,10 @@ own seeded :class:`random.Random`. The per-env state round-trips through ``state
 from __future__ import annotations
 
 import random
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
-from torchrl.data import Binary, Bounded, Composite, Unbounded
+from torchrl.data import Binary, Bounded, Composite
 from torchrl.envs.transforms import Transform
 
 from .. import keys

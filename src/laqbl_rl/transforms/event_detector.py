@@ -30,7 +30,7 @@ At most one proposition may be true per step (``sigma^p = {p}`` in the paper); m
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 from torchrl.data import Bounded, Categorical, Composite
@@ -39,7 +39,7 @@ from torchrl.envs.transforms import Transform
 from .. import keys
 from ._util import reset_mask
 
-__all__ = ["EventDetector", "DETECTOR_KINDS", "EXPERT", "BEGINNER", "ACCURACY", "PERFECT"]
+__all__ = ["ACCURACY", "BEGINNER", "DETECTOR_KINDS", "EXPERT", "PERFECT", "EventDetector"]
 
 EXPERT, BEGINNER, ACCURACY, PERFECT = 0, 1, 2, 3
 DETECTOR_KINDS = ("expert_beginner", "accuracy", "perfect")

@@ -7,7 +7,7 @@ toy-text envs) or a vectorised callable ``fn(observation [B, ...]) -> bool [B, P
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import torch
 from torchrl.data import Binary, Composite

@@ -41,7 +41,7 @@ from torchrl.envs.transforms import Transform
 
 from .. import keys
 
-__all__ = ["QueryTurns", "QueryAsAction"]
+__all__ = ["QueryAsAction", "QueryTurns"]
 
 _QUERY_REQUESTED = "_query_requested"  # private: set by QueryAsAction's inverse for its _step
 _COUNTERS = (keys.QUERY_COUNT, keys.EMPTY_QUERY_COUNT, keys.EMPTY_VISIT_COUNT)
