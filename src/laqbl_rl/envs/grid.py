@@ -13,6 +13,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from laqbl_rl.envs.cells import CellMoves
 from laqbl_rl.keys import ACTION, DONE, LABELS, OBSERVATION, REWARD, STEP_COUNT, TERMINATED, TRUNCATED
 
 GRID_SIZE = 7  #: side of the square map
@@ -31,7 +32,7 @@ def _is_int(x) -> bool:
     return isinstance(x, numbers.Integral) and not isinstance(x, bool)
 
 
-class GridLTLEnv(EnvBase):
+class GridLTLEnv(CellMoves, EnvBase):
     """LetterWorld-style 7x7 grid with 10 unique events and one uncertain "ab" event placed twice.
 
     The map of the paper's grid experiments (Sections V.A-V.B): the events ``c``..``l`` each occupy one
@@ -291,28 +292,10 @@ class GridLTLEnv(EnvBase):
         B, S = self.num_envs, GRID_SIZE
         agent = self._agent_planes[self._cell].view(B, 1, S, S)
         obs = torch.cat([self._event_obs, agent], dim=1)
-        labels = self._cell_labels[self._arange, self._cell]
-        truncated = self._step_count >= self.max_steps
-        return TensorDict(
-            {
-                OBSERVATION: obs,
-                LABELS: labels,
-                STEP_COUNT: self._step_count.clone(),
-                DONE: truncated,
-                TERMINATED: torch.zeros_like(truncated),
-                TRUNCATED: truncated.clone(),
-            },
-            batch_size=self.batch_size,
-            device=self.device,
-        )
+        return self._cell_tensordict(obs)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        B = self.num_envs
-        mask = None if tensordict is None else tensordict.get("_reset", None)
-        if mask is None:
-            rows = torch.ones(B, dtype=torch.bool, device=self.device)
-        else:
-            rows = mask.reshape(B).to(self.device)
+        rows = self._reset_rows(tensordict)
         n = int(rows.sum().item())
         if n > 0:
             if self.new_map_each_episode:
@@ -333,16 +316,7 @@ class GridLTLEnv(EnvBase):
         return self._observe()
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get(ACTION).reshape(self.num_envs)
-        cell = self._next_cell[self._cell, action]
-        partial = tensordict.get("_step", None)
-        if partial is None:
-            self._cell = cell
-            self._step_count = self._step_count + 1
-        else:
-            active = partial.reshape(self.num_envs).to(self.device)
-            self._cell = torch.where(active, cell, self._cell)
-            self._step_count = self._step_count + active.unsqueeze(1).to(torch.int64)
+        self._move(tensordict)
         out = self._observe()
         out.set(REWARD, torch.zeros(self.num_envs, 1, dtype=torch.float32, device=self.device))
         return out

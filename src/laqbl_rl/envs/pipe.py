@@ -25,6 +25,7 @@ from torchrl.envs import EnvBase
 
 from laqbl_rl.keys import ACTION, DONE, LABELS, OBSERVATION, REWARD, STEP_COUNT, TERMINATED, TRUNCATED
 
+from .cells import CellMoves
 from .grid import AB_CELL, EMPTY, MOVES
 
 __all__ = [
@@ -346,7 +347,7 @@ def render_cell_table(num_workers: int = 0, scene_kwargs: dict | None = None) ->
 
 
 # -- the TorchRL env -------------------------------------------------------------------------------------------
-class PipeLTLEnv(EnvBase):
+class PipeLTLEnv(CellMoves, EnvBase):
     """Piping inspection by a robot arm's hand camera on a 6x4 grid of viewpoints (paper Section VI.C).
 
     A Panda moves a camera mounted on its hand (``panda_hand_tcp``) over the centres of the 24 cells of
@@ -544,25 +545,10 @@ class PipeLTLEnv(EnvBase):
         self._step_count = torch.zeros(B, 1, dtype=torch.int64, device=self.device)
 
     def _observe(self) -> TensorDict:
-        labels = self._cell_labels[self._arange, self._cell]
-        truncated = self._step_count >= self.max_steps
-        return TensorDict(
-            {
-                OBSERVATION: self._obs,
-                LABELS: labels,
-                STEP_COUNT: self._step_count.clone(),
-                DONE: truncated,
-                TERMINATED: torch.zeros_like(truncated),
-                TRUNCATED: truncated.clone(),
-            },
-            batch_size=self.batch_size,
-            device=self.device,
-        )
+        return self._cell_tensordict(self._obs)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        B = self.num_envs
-        mask = None if tensordict is None else tensordict.get("_reset", None)
-        rows = torch.ones(B, dtype=torch.bool, device=self.device) if mask is None else mask.reshape(B).to(self.device)
+        rows = self._reset_rows(tensordict)
         n = int(rows.sum().item())
         if n > 0:
             truth = self._group_truth.clone()
@@ -577,17 +563,7 @@ class PipeLTLEnv(EnvBase):
         return self._observe()
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get(ACTION).reshape(self.num_envs)
-        cell = self._next_cell[self._cell, action]
-        partial = tensordict.get("_step", None)
-        if partial is None:
-            active = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
-            self._cell = cell
-            self._step_count = self._step_count + 1
-        else:
-            active = partial.reshape(self.num_envs).to(self.device)
-            self._cell = torch.where(active, cell, self._cell)
-            self._step_count = self._step_count + active.unsqueeze(1).to(torch.int64)
+        active = self._move(tensordict)
         self._update_images(active)
         out = self._observe()
         out.set(REWARD, torch.zeros(self.num_envs, 1, dtype=torch.float32, device=self.device))
