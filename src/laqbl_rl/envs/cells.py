@@ -18,7 +18,15 @@ __all__ = ["CellMoves"]
 
 
 class CellMoves:
-    """Mixin for a batched ``EnvBase`` with the attributes listed in the module docstring."""
+    """Mixin for a batched ``EnvBase`` with the attributes listed in the module docstring; ``grid_cols``
+    is the number of columns of its cell grid (flat cell = row * grid_cols + col)."""
+
+    grid_cols: int
+
+    @property
+    def agent_pos(self) -> torch.Tensor:
+        """int64 [B, 2]: the agent's (row, col) in every env (a new tensor at each call)."""
+        return torch.stack([self._cell // self.grid_cols, self._cell % self.grid_cols], dim=1)
 
     def _reset_rows(self, tensordict: TensorDictBase | None) -> torch.Tensor:
         """bool [B]: the envs a ``_reset`` call restarts (its ``_reset`` mask, or all of them)."""

@@ -18,7 +18,7 @@ from ..ltl.samplers import GridTaskSampler, TaskSampler, make_sampler
 from ..transforms import BeliefProgression, EventDetector, QueryAsAction, QueryTurns
 from .grid import GridLTLEnv
 
-__all__ = ["METHODS", "make_grid_env", "stack_transforms"]
+__all__ = ["METHODS", "make_grid_env", "resolve_sampler", "stack_transforms"]
 
 METHODS = ("ours", "ltl2action", "regular_query", "query_action")
 
@@ -26,6 +26,17 @@ METHODS = ("ours", "ltl2action", "regular_query", "query_action")
 def _check_method(method: str) -> None:
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
+
+
+def resolve_sampler(task_sampler: TaskSampler | str | None, default: TaskSampler, propositions,
+                    depth) -> TaskSampler:
+    """``None`` or ``"grid"``: the env's own task space ``default``; another id: :func:`make_sampler`;
+    a sampler: itself."""
+    if task_sampler is None or task_sampler == "grid":
+        return default
+    if isinstance(task_sampler, str):
+        return make_sampler(task_sampler, propositions, depth)
+    return task_sampler
 
 
 def stack_transforms(base_env: EnvBase, method: str, seed: int, *, propositions, uncertain_groups,
@@ -74,12 +85,7 @@ def make_grid_env(num_envs: int = 1, method: str = "ours", seed: int = 0, *, dep
     base = GridLTLEnv(num_envs=num_envs, seed=seed, max_steps=max_steps, new_map_each_episode=new_map_each_episode,
                       map_seed=map_seed)
     props = GridLTLEnv.propositions
-    if task_sampler is None or task_sampler == "grid":
-        sampler = GridTaskSampler(depth=depth, others=props[2:])
-    elif isinstance(task_sampler, str):
-        sampler = make_sampler(task_sampler, props, depth)
-    else:
-        sampler = task_sampler
+    sampler = resolve_sampler(task_sampler, GridTaskSampler(depth=depth, others=props[2:]), props, depth)
     return stack_transforms(base, method, seed, propositions=props, uncertain_groups=GridLTLEnv.uncertain_groups,
                             task_sampler=sampler, n_moves=4, noop_action=4, detector=detector, p_expert=p_expert,
                             p_high=p_high, p_low=p_low, query_failure_prob=query_failure_prob, bonus=bonus,

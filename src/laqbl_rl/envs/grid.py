@@ -100,6 +100,7 @@ class GridLTLEnv(CellMoves, EnvBase):
     propositions = ("a", "b", "c", "d", "e", "f", "g", "h", "i", "j", "k", "l")
     uncertain_groups = (("a", "b"),)
     toroidal = True  #: moves wrap round the borders
+    grid_cols = GRID_SIZE
 
     def __init__(
         self,
@@ -257,11 +258,6 @@ class GridLTLEnv(CellMoves, EnvBase):
         return torch.stack(cols, dim=1).to(self.device)
 
     # -- public state ---------------------------------------------------------------------------------
-    @property
-    def agent_pos(self) -> torch.Tensor:
-        """int64 [B, 2]: the agent's (row, col) in every env (a new tensor at each call)."""
-        return torch.stack([self._cell // GRID_SIZE, self._cell % GRID_SIZE], dim=1)
-
     @property
     def group_truth(self) -> torch.Tensor:
         """int64 [B, G]: the proposition index each uncertain group stands for this episode."""

@@ -408,6 +408,7 @@ class PipeLTLEnv(CellMoves, EnvBase):
     propositions = ("normal", "abnormal") + EVENTS
     uncertain_groups = (("normal", "abnormal"),)
     toroidal = False  #: borders are walls
+    grid_cols = GRID_COLS
 
     def __init__(
         self,
@@ -500,11 +501,6 @@ class PipeLTLEnv(CellMoves, EnvBase):
         return members[torch.randint(len(members), (n,), generator=self._rng)].view(n, 1).to(self.device)
 
     # -- public state --------------------------------------------------------------------------------------
-    @property
-    def agent_pos(self) -> torch.Tensor:
-        """int64 [B, 2]: the agent's (row, col) in every env (a new tensor at each call)."""
-        return torch.stack([self._cell // GRID_COLS, self._cell % GRID_COLS], dim=1)
-
     @property
     def group_truth(self) -> torch.Tensor:
         """int64 [B, 1]: the proposition index of the gauge's reading (0 normal, 1 abnormal) this episode."""

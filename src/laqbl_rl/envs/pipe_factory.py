@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from torchrl.envs import TransformedEnv
 
-from ..ltl.samplers import GridTaskSampler, TaskSampler, make_sampler
-from .factory import _check_method, stack_transforms
+from ..ltl.samplers import GridTaskSampler, TaskSampler
+from .factory import _check_method, resolve_sampler, stack_transforms
 from .pipe import EVENTS, PipeLTLEnv
 
 __all__ = ["make_pipe_env", "pipe_task_sampler"]
@@ -47,12 +47,7 @@ def make_pipe_env(num_envs: int = 1, method: str = "ours", seed: int = 0, *, dep
     if new_map_each_episode:
         raise ValueError("new_map_each_episode=True: the pipe env's layout is fixed (paper Section VI.C)")
     props = PipeLTLEnv.propositions
-    if task_sampler is None or task_sampler == "grid":
-        sampler = pipe_task_sampler(depth)
-    elif isinstance(task_sampler, str):
-        sampler = make_sampler(task_sampler, props, depth)
-    else:
-        sampler = task_sampler
+    sampler = resolve_sampler(task_sampler, pipe_task_sampler(depth), props, depth)
     base = PipeLTLEnv(num_envs=num_envs, seed=seed, max_steps=max_steps, render=render, num_workers=num_workers,
                       map_seed=map_seed)
     return stack_transforms(base, method, seed, propositions=props, uncertain_groups=PipeLTLEnv.uncertain_groups,
