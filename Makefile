@@ -14,8 +14,9 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev,pipe]'
 	touch $(STAMP)
 
-## tests, including the smoke trainings of every method (tests/test_smoke.py)
-test: setup
+## tests, including the smoke trainings of every method (tests/test_smoke.py) and the pipe env's tests, which
+## render: so `test` installs the Vulkan driver first (setup-pipe), like train-pipe
+test: setup-pipe
 	$(PY) -m pytest -q $(ARGS)
 
 ## a few thousand frames of each method: losses finite, metrics logged, checkpoint written
@@ -45,7 +46,8 @@ clean:
 .PHONY: setup-pipe train-pipe bench-pipe pipe-mosaic
 
 ## the [pipe] extra (also in `setup`; reinstalled here if a venv predates it) and, as root, the Vulkan driver
-## (scripts/install_vulkan.sh: Mesa lavapipe >= 24 from bookworm-backports; no-op when present or with NVIDIA)
+## (scripts/install_vulkan.sh: Mesa lavapipe >= 24 from bookworm-backports; a quick no-op when present or with
+## NVIDIA). `test`, `bench` and the pipe targets depend on it, so each works on a fresh machine.
 setup-pipe: setup
 	$(PY) -c "import mani_skill, sapien" 2>/dev/null || $(PY) -m pip install --quiet -e '.[dev,pipe]'
 	bash scripts/install_vulkan.sh

@@ -55,14 +55,14 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
 
-    from laqbl_rl.envs import make_pipe_env, pipe
+    from laqbl_rl.envs import make_pipe_env, pipe, pipe_render, vulkan
 
     print(f"pipe env, random policy, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}, torch 1 thread")
     t0 = time.perf_counter()
     pipe.check_vulkan()
-    scene = pipe._shared_scene({})
+    scene = pipe_render._shared_scene({})
     print(f"start-up (import, scene, IK, first render): {time.perf_counter() - t0:.1f} s; IK error "
-          f"{scene.ik_error_m * 1000:.3f} mm; Vulkan: {pipe.vulkaninfo_summary() or '?'}")
+          f"{scene.ik_error_m * 1000:.3f} mm; Vulkan: {vulkan.vulkaninfo_summary() or '?'}")
 
     # -- the scene alone -----------------------------------------------------------------------------------
     cells = [(r, c) for r in range(pipe.GRID_ROWS) for c in range(pipe.GRID_COLS)]
@@ -103,7 +103,7 @@ def main() -> None:
         print(f"{f'live, {w} workers':<26} {b:>4} {r:>12,.0f} {1000 * b / r:>9.2f}   (started in {start:.1f} s)")
 
     # -- cache ---------------------------------------------------------------------------------------------
-    pipe._CELL_TABLES.clear()
+    pipe_render._CELL_TABLES.clear()
     t0 = time.perf_counter()
     pipe.render_cell_table()
     print(f"cache: 48 images rendered in {time.perf_counter() - t0:.2f} s (scene already up)")

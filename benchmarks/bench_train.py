@@ -2,7 +2,7 @@
 split between the PPO update, everything outside it (collection, advantages), and the R-GCN's forward
 passes (wherever they run; its backward is part of the update).
 
-Usage: .venv/bin/python benchmarks/bench_train.py [--frames 10240] [--method ours]
+Usage: .venv/bin/python benchmarks/bench_train.py [--frames 10240] [--method ours] [--sync] [--num-envs 64]
 """
 
 from __future__ import annotations
@@ -23,6 +23,8 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--frames", type=int, default=10240)
     p.add_argument("--method", default="ours")
+    p.add_argument("--sync", action="store_true", help="collector.async_collection=false (collect, then update)")
+    p.add_argument("--num-envs", type=int, default=None, help="env.num_envs (frames_per_batch stays 2048)")
     args = p.parse_args()
     acc = {"gnn": 0.0, "update": 0.0}
 
@@ -36,7 +38,7 @@ def main() -> None:
             acc["gnn"] += time.perf_counter() - t
 
     RGCNRootEncoder.forward = timed_gnn
-    update = trainer_module._update
+    update = trainer_module.ppo_step
 
     def timed_update(*a, **k):
         t = time.perf_counter()
@@ -45,20 +47,25 @@ def main() -> None:
         finally:
             acc["update"] += time.perf_counter() - t
 
-    trainer_module._update = timed_update
+    trainer_module.ppo_step = timed_update
     log_dir = tempfile.mkdtemp()
-    cfg = from_dict({"method": args.method, "collector": {"total_frames": args.frames},
-                     "logger": {"log_dir": log_dir, "backend": "none", "progress_bar": False}})
+    overrides = {"method": args.method, "collector": {"total_frames": args.frames, "async_collection": not args.sync},
+                 "logger": {"log_dir": log_dir, "backend": "none", "progress_bar": False}}
+    if args.num_envs:
+        overrides["env"] = {"num_envs": args.num_envs}
+    cfg = from_dict(overrides)
     t = time.perf_counter()
     trainer_module.train(cfg)
     wall = time.perf_counter() - t
     shutil.rmtree(log_dir, ignore_errors=True)
-    print(f"end-to-end training, method={args.method}, {args.frames} frames, default config, "
-          f"{torch.get_num_threads()} torch thread(s)")
+    mode = "sync (collect, then update; one process)" if args.sync else "async (collector in a worker process)"
+    print(f"end-to-end training, method={args.method}, {args.frames} frames, {cfg.env.num_envs} envs, {mode}, "
+          f"{torch.get_num_threads()} torch thread(s) in this process")
     print(f"  {args.frames / wall:,.0f} frames/s  (wall {wall:.1f} s, incl. start-up)")
-    print(f"  PPO update (advantages excluded): {100 * acc['update'] / wall:.0f}% of wall")
-    print(f"  R-GCN forward passes (collection + update; backward not included): {100 * acc['gnn'] / wall:.0f}%")
-    print(f"  collection + advantages + logging (outside the PPO update): {100 * (wall - acc['update']) / wall:.0f}%")
+    print(f"  PPO update (advantages included): {100 * acc['update'] / wall:.0f}% of wall")
+    print(f"  R-GCN forward passes in this process (backward not included): {100 * acc['gnn'] / wall:.0f}%")
+    print(f"  outside the PPO update (waiting for / running collection, logging): "
+          f"{100 * (wall - acc['update']) / wall:.0f}%")
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ env:
   num_envs: 16          # envs in the collector's batched env (LTL2Action: 16 processes)
   max_steps: 200        # episode length; move and query steps both count (paper)
   depth: "2-4"          # task depth (paper: 2-4 for training)
+  task_sampler: grid     # grid (paper) | fig5 | grid_subset_<n> | section_va | Until_a_b_c_d (ltl.samplers)
   detector: expert_beginner
   p_expert: 0.5         # paper Fig. 3(b) / Table I
   p_high: 0.95
@@ -24,9 +25,11 @@ env:
 collector:
   frames_per_batch: 2048  # 16 envs x 128 steps
   total_frames: 20000000  # LTL2Action's letter-grid budget
+  async_collection: true  # collect in a worker process while the update runs (both cores; <= 1 update of lag)
 
 loss:
-  gamma: 0.94
+  gamma: 0.99            # per own decision of each actor (discount); LTL2Action 0.94 (README, "The objective check")
+  discount: per_decision  # per_decision | per_step (training/advantage.py)
   lmbda: 0.95
   clip_epsilon: 0.2
   clip_value: true
@@ -48,6 +51,8 @@ logger:
   log_interval: 1
   checkpoint_interval: 10
   progress_bar: true
+  overwrite: false      # true: start over in a folder that holds a run (the old one is moved
+                        # aside to <run name>.old-<time>); without it that needs resume=true
 
 hydra:
   run:

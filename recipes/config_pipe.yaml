@@ -15,6 +15,7 @@ env:
   num_envs: 16          # envs in the collector's batched env (LTL2Action: 16 processes)
   max_steps: 200        # episode length; move and query steps both count (paper)
   depth: "2-4"          # task depth (paper: the navigation task's space, with normal/abnormal as a/b)
+  task_sampler: grid     # grid: the pipe's own task space (normal/abnormal as a/b); or a sampler id
   detector: expert_beginner
   p_expert: 0.5         # paper Fig. 3(b) / Table I
   p_high: 0.95
@@ -32,9 +33,11 @@ env:
 collector:
   frames_per_batch: 2048  # 16 envs x 128 steps
   total_frames: 20000000  # the grid's budget (the paper gives none for the pipe task)
+  async_collection: false  # the pipe collects in this process (its render workers, env.num_workers, need it)
 
 loss:
-  gamma: 0.94
+  gamma: 0.99            # per own decision of each actor (discount); LTL2Action 0.94 (README, "The objective check")
+  discount: per_decision  # per_decision | per_step (training/advantage.py)
   lmbda: 0.95
   clip_epsilon: 0.2
   clip_value: true
@@ -56,6 +59,8 @@ logger:
   log_interval: 1
   checkpoint_interval: 10
   progress_bar: true
+  overwrite: false      # true: start over in a folder that holds a run (the old one is moved
+                        # aside to <run name>.old-<time>); without it that needs resume=true
 
 hydra:
   run:

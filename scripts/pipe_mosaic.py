@@ -54,12 +54,12 @@ def main(argv=None) -> int:
     p.add_argument("--no-overview", action="store_true", help="leave out the overview of the scene")
     args = p.parse_args(argv)
 
-    from laqbl_rl.envs import pipe
+    from laqbl_rl.envs import pipe, pipe_render
 
     table = pipe.render_cell_table().numpy()  # [2, 24, 3, 60, 80]: the env's observations
     panels = []
     if not args.no_overview:
-        scene = pipe._shared_scene({})
+        scene = pipe_render._shared_scene({})
         scene.set_gauge(False)
         scene.move_to_cell(*START_CELL)
         overview = Image.fromarray(scene.render_overview())

@@ -27,6 +27,7 @@ def test_rollout_matches_the_recorded_fixture(method, qf):
         if key in want:
             assert torch.equal(got[key], want[key]), f"{key} differs from the fixture"
     torch.testing.assert_close(got["weights"], want["weights"], atol=1e-6, rtol=0)
-    assert set(got["summary"]) == set(want["summary"])
+    assert set(want["summary"]) <= set(got["summary"])  # later metrics may add keys
     for k, v in want["summary"].items():
-        assert math.isclose(got["summary"][k], v, rel_tol=1e-9, abs_tol=1e-9) or (math.isnan(v) and math.isnan(got["summary"][k])), k
+        g = got["summary"][k]
+        assert math.isclose(g, v, rel_tol=1e-9, abs_tol=1e-9) or (math.isnan(v) and math.isnan(g)), k

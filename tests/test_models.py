@@ -231,27 +231,39 @@ def test_policies_share_no_parameters_but_actor_and_critic_share_the_trunk():
     a = _ptrs(nets.action_actor) | _ptrs(nets.action_critic)
     q = _ptrs(nets.query_actor) | _ptrs(nets.query_critic)
     assert a.isdisjoint(q)
-    trunk = nets.action_actor.module[0].module.trunk
+    trunk = nets.action.module[0]
     assert _ptrs(trunk) == _ptrs(nets.action_actor) & _ptrs(nets.action_critic)
     assert len(_ptrs(trunk)) == len(list(trunk.parameters())) > 0
+    # the heads own the rest: actor head and critic head share nothing
+    assert _ptrs(nets.action.get_policy_head()).isdisjoint(_ptrs(nets.action.get_value_head()))
 
 
 def test_gradient_reaches_the_rgcn_from_actor_and_critic():
     torch.manual_seed(0)
-    actor, critic = make_actor_critic(GridCNN, VOCAB, 4, "action")
-    trunk = actor.module[0].module.trunk
+    policy = make_actor_critic(GridCNN, VOCAB, 4, "action")
+    trunk = policy.module[0].module
     conv = trunk.belief_embedding.gnn.conv
-    td = actor(fake_td((8,)))
+    td = policy.get_policy_operator()(fake_td((8,)))
     td["action_log_prob"].sum().backward()
     grads = [p.grad.abs().sum() for p in (*conv.parameters(), trunk.belief_embedding.gnn.embed.weight)]
     assert all(g > 0 for g in grads)
-    actor.zero_grad()
-    critic(td)["action_value"].sum().backward()
+    policy.zero_grad()
+    policy.get_value_operator()(td)["action_value"].sum().backward()
     assert conv.weight.grad.abs().sum() > 0
 
 
+def test_collection_modules_do_not_write_the_features():
+    nets = make_laqbl_policies(VOCAB)
+    td = nets.policy(fake_td((4,)))
+    assert "action_features" not in td.keys() and "query_features" not in td.keys()
+    assert "action_features" not in nets.action_critic(td).keys()
+    # the trunk alone writes them: [*, CNN out + embedding]
+    feats = nets.action.module[0](fake_td((4,)))["action_features"]
+    assert feats.shape == (4, nets.action.module[0].module.out_features)
+
+
 def test_query_as_action_baseline_and_pipe_state():
-    nets = make_laqbl_policies(VOCAB, n_moves=4, state="pipe", query_as_action=True)
+    nets = make_laqbl_policies(VOCAB, n_moves=4, state="pipe", method="query_action")
     assert nets.query_actor is None and nets.action_keys == ["action"]
     td = nets.policy(fake_td((3,), state="pipe"))
     assert td["action_logits"].shape == (3, 5) and "query" not in td
@@ -259,21 +271,30 @@ def test_query_as_action_baseline_and_pipe_state():
 
 
 def test_ltl2action_init_and_ppo_loss_backward():
+    """The training step's pattern: the trunk writes the features once, the loss runs on the two heads,
+    and the gradient of both heads reaches the trunk."""
     from torchrl.objectives import ClipPPOLoss
 
     torch.manual_seed(0)
-    actor, critic = make_actor_critic(GridCNN, VOCAB, 4, "action")
-    head = actor.module[0].module.head
+    policy = make_actor_critic(GridCNN, VOCAB, 4, "action")
+    head = policy.get_policy_head().module[0].module
     torch.testing.assert_close(head[0].weight.norm(dim=1), torch.ones(64))
     assert bool((head[0].bias == 0).all())
     with torch.no_grad():
-        td = actor(fake_td((2, 4)))
+        td = policy.get_policy_operator()(fake_td((2, 4)))
     td["advantage"], td["value_target"] = torch.randn(2, 4, 1), torch.randn(2, 4, 1)
-    loss = ClipPPOLoss(actor, critic, entropy_coeff=0.01, critic_coeff=0.5)
+    loss = ClipPPOLoss(policy.get_policy_head(), policy.get_value_head(), entropy_coeff=0.01, critic_coeff=0.5)
     loss.set_keys(value="action_value")
-    out = loss(td)
+    trunk = policy.module[0]
+    calls = []
+    trunk.module.belief_embedding.register_forward_hook(lambda *a: calls.append(1))
+    out = loss(trunk(td))
+    assert len(calls) == 1  # once for the actor head and the critic head
     (out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]).backward()
-    assert actor.module[0].module.trunk.belief_embedding.gnn.conv.weight.grad is not None
+    conv = trunk.module.belief_embedding.gnn.conv
+    assert conv.weight.grad is not None and conv.weight.grad.abs().sum() > 0
+    # the loss's heads are the policy's own modules: what the optimizer steps is what a checkpoint saves
+    assert _ptrs(policy.get_policy_head()) <= _ptrs(loss)
 
 
 def test_fused_rgcn_equals_torch_geometric_rgcnconv():
@@ -298,30 +319,3 @@ def test_fused_rgcn_equals_torch_geometric_rgcnconv():
     m.zero_grad()
     reference.sum().backward()
     assert torch.allclose(g_fused, m.conv.weight.grad, atol=1e-5)
-
-
-def test_trunk_is_computed_once_per_minibatch_for_actor_and_critic():
-    """A PPO loss calls actor and critic on the same minibatch: the shared trunk runs once, and the
-    gradients of both heads still reach it; after a backward the trunk recomputes."""
-    torch.manual_seed(0)
-    actor, critic = make_actor_critic(GridCNN, VOCAB, 4, "action")
-    trunk = actor.module[0].module.trunk
-    calls = []
-    trunk.belief_embedding.register_forward_hook(lambda *a: calls.append(1))
-    td = fake_td((8,))
-    actor(td)
-    critic(td)
-    assert len(calls) == 1
-    (td["action_log_prob"].sum() + td["action_value"].sum()).backward()
-    g_both = trunk.belief_embedding.gnn.conv.weight.grad.clone()
-    assert g_both.abs().sum() > 0
-    critic(td)  # the graph was freed by the backward: a fresh forward
-    assert len(calls) == 2
-    # the same gradient as two separate trunk passes
-    trunk.zero_grad()
-    trunk._last = None
-    actor(td)
-    trunk._last = None
-    critic(td)
-    (td["action_log_prob"].sum() + td["action_value"].sum()).backward()
-    assert torch.allclose(trunk.belief_embedding.gnn.conv.weight.grad, g_both, atol=1e-5)

@@ -2,7 +2,7 @@
 
 They render with ManiSkill3/SAPIEN and need the [pipe] extra and a Vulkan driver (scripts/install_vulkan.sh;
 `make test` and .ci/run install both). Nothing here is skipped: without a driver the tests fail with
-VulkanDriverError's message naming the fix. One ManiSkill scene serves the whole module (pipe.py shares one
+VulkanDriverError's message naming the fix. One ManiSkill scene serves the whole module (pipe_render.py shares one
 scene per process; its start-up, shader compilation included, costs several seconds on lavapipe).
 """
 
@@ -17,7 +17,7 @@ import pytest
 import torch
 from torchrl.envs.utils import check_env_specs, step_mdp
 
-from laqbl_rl.envs import make_pipe_env, pipe
+from laqbl_rl.envs import make_pipe_env, pipe_render, vulkan
 from laqbl_rl.envs.grid import AB_CELL, EMPTY
 from laqbl_rl.envs.pipe import (
     DOWN,
@@ -49,7 +49,7 @@ def table():
 
 @pytest.fixture(scope="module")
 def scene(table):
-    return next(iter(pipe._SHARED_SCENES.values()))
+    return next(iter(pipe_render._SHARED_SCENES.values()))
 
 
 class Driver:
@@ -351,11 +351,11 @@ def test_missing_driver_raises_clear_error(monkeypatch, sapien_error, render):
     def broken(device):
         raise RuntimeError(sapien_error)
 
-    monkeypatch.setattr(pipe, "_probe_render_system", broken)
-    monkeypatch.setattr(pipe, "_vulkan_ok", set())
-    monkeypatch.setattr(pipe, "_SHARED_SCENES", {})
-    monkeypatch.setattr(pipe, "_CELL_TABLES", {})
-    monkeypatch.setattr(pipe, "vulkaninfo_summary", lambda: "")
+    monkeypatch.setattr(vulkan, "_probe_render_system", broken)
+    monkeypatch.setattr(vulkan, "_vulkan_ok", set())
+    monkeypatch.setattr(pipe_render, "_SHARED_SCENES", {})
+    monkeypatch.setattr(pipe_render, "_CELL_TABLES", {})
+    monkeypatch.setattr(vulkan, "vulkaninfo_summary", lambda: "")
     with pytest.raises(VulkanDriverError) as info:
         PipeLTLEnv(num_envs=1, render=render)
     msg = str(info.value)
@@ -365,10 +365,10 @@ def test_missing_driver_raises_clear_error(monkeypatch, sapien_error, render):
 
 
 def test_other_render_errors_are_not_disguised(monkeypatch):
-    monkeypatch.setattr(pipe, "_probe_render_system", lambda device: (_ for _ in ()).throw(RuntimeError("boom")))
-    monkeypatch.setattr(pipe, "_vulkan_ok", set())
+    monkeypatch.setattr(vulkan, "_probe_render_system", lambda device: (_ for _ in ()).throw(RuntimeError("boom")))
+    monkeypatch.setattr(vulkan, "_vulkan_ok", set())
     with pytest.raises(RuntimeError, match="boom") as info:
-        pipe.check_vulkan()
+        vulkan.check_vulkan()
     assert not isinstance(info.value, VulkanDriverError)
 
 
@@ -376,7 +376,7 @@ def test_missing_driver_in_a_worker_process(monkeypatch):
     """A real failure: the spawned worker sees no Vulkan ICD and its error reaches the parent, translated."""
     monkeypatch.setenv("VK_ICD_FILENAMES", "/nonexistent/vk_icd.json")
     monkeypatch.setenv("VK_DRIVER_FILES", "/nonexistent/vk_icd.json")
-    monkeypatch.setattr(pipe, "_vulkan_ok", {"cpu"})  # the parent's own check passed earlier
+    monkeypatch.setattr(vulkan, "_vulkan_ok", {"cpu"})  # the parent's own check passed earlier
     with pytest.raises(VulkanDriverError, match="bookworm-backports"):
         PipeLTLEnv(num_envs=2, render="live", num_workers=1)
 

@@ -123,3 +123,105 @@ def test_fixed_and_ltl2action_samplers():
     assert all(ev(rng).formula.op in ("eventually", "and") for _ in range(50))
     with pytest.raises(ValueError, match="unknown task sampler"):
         make_sampler("Nope_1_2")
+
+
+# -- the largest formula a belief over a sampler's tasks holds (max_nodes is checked against it) ----------
+
+def test_progression_can_make_a_formula_larger_than_the_task():
+    from laqbl_rl.ltl import progress
+    from laqbl_rl.ltl.samplers import max_progression_size
+
+    phi = parse("!a U (b & (!c U d))")
+    after_b = progress(phi, {"b"})
+    assert after_b is parse("!c U d | !a U (b & (!c U d))") and (phi.size, after_b.size) == (9, 14)
+    assert max_progression_size(phi) == 14
+    assert max_progression_size(parse("F (a & F b) | F (c & F d)")) == parse("F (a & F b) | F (c & F d)").size
+
+
+@pytest.mark.parametrize("depth, size", [("2-4", 35), ("5", 44), ("2-3", 26)])
+def test_grid_max_formula_size_is_exact(depth, size):
+    from laqbl_rl.ltl.samplers import max_progression_size
+
+    sampler = GridTaskSampler(depth=depth)
+    assert sampler.max_formula_size() == size
+    rng = random.Random(0)
+    tasks = [sampler(rng).formula for _ in range(300)]
+    assert max(f.size for f in tasks) == size  # reached: all three sequences at the largest depth
+    for f in tasks[:40]:  # progression never makes an eventually-sequence disjunction larger
+        assert max_progression_size(f) == f.size
+
+
+def test_until_max_formula_size_bounds_every_progression():
+    from laqbl_rl.ltl.samplers import max_progression_size
+
+    sampler = make_sampler("Until_1_3_1_2")
+    assert sampler.max_formula_size() == 79  # two 3-level chains (14 nodes each) reach 39 nodes each
+    rng = random.Random(0)
+    reached = [max_progression_size(sampler(rng).formula) for _ in range(40)]
+    assert max(reached) == 79 and all(r <= 79 for r in reached)
+    assert UntilTaskSampler(tuple("abcdefgh"), 1, 2, 1, 1).max_formula_size() == 14
+
+
+def test_eventually_max_formula_size_bounds_every_progression():
+    from laqbl_rl.ltl.samplers import max_progression_size
+
+    sampler = make_sampler("Eventually_1_3_1_2")
+    bound = sampler.max_formula_size()
+    assert bound == 5 * 3 * 2 - 1
+    rng = random.Random(0)
+    for _ in range(40):
+        f = sampler(rng).formula
+        assert f.size <= bound and max_progression_size(f) == f.size  # never grows
+    assert make_sampler("Eventually_1_5_1_4").max_formula_size() == 99
+
+
+def test_fixed_and_subset_max_formula_size_are_exact():
+    from laqbl_rl.ltl.samplers import FIG5_TASK, TaskSubsetSampler, max_progression_size
+
+    # the last Section V.A task has 15 nodes, its progressions up to 25: "F (a & (!k U l))" by a, then k, ...
+    assert FixedTaskSampler().max_formula_size() == 25
+    assert FixedTaskSampler((FIG5_TASK,)).max_formula_size() == parse(FIG5_TASK[0]).size == 17
+    subset = TaskSubsetSampler(GridTaskSampler(), 8, seed=0)
+    assert subset.max_formula_size() == max(max_progression_size(t.formula) for t in subset.tasks)
+    assert subset.max_formula_size() <= GridTaskSampler().max_formula_size()
+
+
+# -- FixedTaskSampler: (formula, uncertain disjunct) pairs, checked ---------------------------------------
+
+@pytest.mark.parametrize("pair", [
+    ("F (a & F c) | F (b & F d) | F e", "F (a & F c) | F (b & F d)"),  # a disjunction of top-level disjuncts
+    ("F (a & F c) | F (b & F d) | F e", "F e"),  # one disjunct
+    ("F (a & F c) | F (b & F d) | F e", "F (a & F c) | F e"),  # not adjacent: still disjuncts of the formula
+    ("F (a & F d) | F (b & F c)", "F (a & F d) | F (b & F c)"),  # the whole formula (README's FrozenLake task)
+    ("!a U c", "false"),  # none
+    ("!a U c", "!a U c"),  # a formula that is no disjunction is its own only disjunct
+])
+def test_fixed_task_sampler_accepts_parts_of_the_formula(pair):
+    task = FixedTaskSampler([pair]).tasks[0]
+    assert task.formula is parse(pair[0]) and task.uncertain is parse(pair[1])
+
+
+def test_fixed_task_sampler_accepts_the_shipped_tasks():
+    from laqbl_rl.ltl.samplers import FIG5_TASK
+
+    assert len(FixedTaskSampler(SECTION_VA_TASKS).tasks) == 6 and FixedTaskSampler((FIG5_TASK,)).count() == 1
+
+
+@pytest.mark.parametrize("pair, stray", [
+    (("F (a & F c) | F (b & F d) | F e", "F c"), "'F c'"),  # not a disjunct
+    (("F (a & F c) | F (b & F d) | F e", "F (a & F c) | F f"), "'F f'"),
+    (("F (a & F c) | F e", "a"), "'a'"),  # a subformula, but no disjunct
+])
+def test_fixed_task_sampler_rejects_an_uncertain_disjunct_outside_the_formula(pair, stray):
+    with pytest.raises(ValueError) as e:
+        FixedTaskSampler([("F a", "false"), pair])
+    msg = str(e.value)
+    assert "task 1's uncertain disjunct" in msg and "is not part of its formula" in msg
+    assert f"not among its top-level disjuncts: {stray}" in msg
+    assert "give 'false' (no uncertain disjunct), one of the formula's top-level disjuncts" in msg
+
+
+@pytest.mark.parametrize("tasks", [["F a | F b"], [("F a",)], [("F a", "false", "F a")]])
+def test_fixed_task_sampler_needs_pairs(tasks):
+    with pytest.raises(ValueError, match=r"task 0 is .*each task is a \(formula, uncertain disjunct\) pair"):
+        FixedTaskSampler(tasks)

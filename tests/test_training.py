@@ -301,7 +301,7 @@ def test_resume_of_finished_run_trains_nothing(tmp_path, tiny_checkpoint):
 
 def test_evaluate_checkpoint_json(tiny_checkpoint):
     r = _run(["-m", "laqbl_rl.evaluate", "--checkpoint", tiny_checkpoint, "--episodes", 20, "--num-envs", 10,
-              "--json"], timeout=300)
+              "--query-failure-prob", 0, "--json"], timeout=300)
     assert r.returncode == 0, r.stderr
     lines = r.stdout.strip().splitlines()
     assert len(lines) == 1, r.stdout
@@ -312,7 +312,9 @@ def test_evaluate_checkpoint_json(tiny_checkpoint):
     assert summary["episodes"] == 20
     assert summary["policy"] == f"checkpoint:{tiny_checkpoint}"
     assert 0.0 <= summary["success_rate"] <= 1.0 and 0.0 <= summary["reactivity"] <= 1.0
-    assert summary["query_failure_rate"] == 0.0  # evaluation default: no query failures
+    assert summary["query_failure_rate"] == 0.0  # --query-failure-prob 0 (default: the checkpoint's, 0.1)
+    assert summary["query_failure_prob"] == 0.0 and summary["overrides"] == ["query_failure_prob"]
+    assert summary["p_expert"] == 0.5 and summary["settings_from"] == "checkpoint"
     assert 1 <= summary["episode_length_mean"] <= 200
     assert all(math.isfinite(summary[k]) for k in SUMMARY_KEYS if k != "reactivity_accuracy")
 
@@ -420,3 +422,96 @@ def test_boolean_is_not_an_integer():
 
     with pytest.raises(ConfigError, match="env.num_envs"):
         from_dict({"env": {"num_envs": True}})
+
+
+# -- checkpoints are data, not code ----------------------------------------------------------------------
+
+class _Payload:
+    """Unpickling this runs code: it writes ``marker``."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (exec, (f"open({self.marker!r}, 'w').write('the payload ran')",))
+
+
+def test_crafted_checkpoint_payload_does_not_run(tmp_path, capsys):
+    from laqbl_rl.training.checkpoint import FORMAT
+
+    marker = tmp_path / "pwned"
+    crafted = tmp_path / "checkpoint.pt"
+    torch.save({"format": FORMAT, "frames": 0, "config": {}, "models": _Payload(marker)}, crafted)
+    # the payload is live: a trusting load runs it
+    torch.load(crafted, weights_only=False)
+    assert marker.read_text() == "the payload ran"
+    marker.unlink()
+    with pytest.raises(CheckpointError) as e:
+        load_checkpoint(crafted)
+    msg = str(e.value)
+    assert str(crafted) in msg and "not a laqbl_rl checkpoint" in msg and "no code in it ran" in msg, msg
+    assert "'exec'" in msg  # what it refers to
+    assert "weights_only=False" not in msg  # torch's advice to load it anyway is not passed on
+    assert not marker.exists()
+    # nor through python -m laqbl_rl.evaluate --checkpoint
+    assert evaluate_mod.main(["--checkpoint", str(crafted), "--episodes", "2", "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "not a laqbl_rl checkpoint" in captured.err and "no code in it ran" in captured.err
+    assert not marker.exists()
+
+
+def test_training_checkpoint_is_plain_data(tiny_checkpoint):
+    """What today's training writes loads with weights_only=True, RNG state included."""
+    from laqbl_rl.training.checkpoint import set_rng_state
+
+    raw = torch.load(tiny_checkpoint, map_location="cpu", weights_only=True)
+    assert raw["format"] == "laqbl_rl-checkpoint-v1"
+    state = load_checkpoint(tiny_checkpoint)
+    assert set(state) == {"format", "models", "optimizers", "rng", "frames", "updates", "config"}
+    torch_state, python_state = torch.get_rng_state(), __import__("random").getstate()
+    try:
+        set_rng_state(state["rng"])
+        assert torch.equal(torch.get_rng_state(), state["rng"]["torch"])
+    finally:
+        torch.set_rng_state(torch_state)
+        __import__("random").setstate(python_state)
+
+
+# -- bad settings are refused by the config, naming the key and the fix (issue 10) ------------------------
+
+@pytest.mark.parametrize("data, message", [
+    ({"seed": -1}, r"seed must be >= 0.*got -1"),
+    ({"env": {"bonus": -0.1}}, r"env\.bonus .*must be >= 0, got -0\.1"),
+    ({"env": {"p_expert": 1.5}}, r"env\.p_expert is a probability: it must be in \[0, 1\], got 1\.5"),
+    ({"env": {"p_high": -0.1}}, r"env\.p_high is a probability"),
+    ({"env": {"p_low": 2}}, r"env\.p_low is a probability"),
+    ({"env": {"query_failure_prob": 1.1}}, r"env\.query_failure_prob is a probability"),
+    ({"env": {"max_support": 0}}, r"env\.max_support must be >= 1, got 0"),
+    ({"env": {"max_steps": 0}}, r"env\.max_steps must be >= 1, got 0"),
+])
+def test_config_out_of_range_values_raise_naming_the_key(data, message):
+    with pytest.raises(ConfigError, match=message):
+        from_dict(data)
+
+
+def test_config_max_nodes_must_fit_the_task_samplers_largest_formula():
+    """env.max_nodes=34 used to pass and crash hundreds of steps later, when a depth-4 task (35 nodes) came."""
+    with pytest.raises(ConfigError) as e:
+        from_dict({"env": {"max_nodes": 34}})
+    msg = str(e.value)
+    assert "env.max_nodes=34 is too small" in msg and "35 nodes" in msg and "set env.max_nodes=35 or more" in msg
+    assert from_dict({"env": {"max_nodes": 35}}).env.max_nodes == 35
+    assert from_dict({"env": {"max_nodes": 26, "depth": "2-3"}}).env.max_nodes == 26  # 3 sequences of depth 3
+    # until chains grow under progression: LTL2Action's Until_1_3_1_2 needs 79 nodes, more than the default 64
+    with pytest.raises(ConfigError, match=r"env\.max_nodes=64 .*'Until_1_3_1_2'.*79 nodes.*env\.max_nodes=79"):
+        from_dict({"env": {"task_sampler": "Until_1_3_1_2"}})
+    assert from_dict({"env": {"task_sampler": "Until_1_3_1_2", "max_nodes": 79}}).env.max_nodes == 79
+    with pytest.raises(ConfigError, match=r"env\.max_nodes=34 .*35 nodes"):
+        from_dict({"env": {"name": "pipe", "max_nodes": 34}})
+
+
+def test_config_bad_task_sampler_or_depth_names_the_keys():
+    with pytest.raises(ConfigError, match=r"env\.task_sampler='grid' with env\.depth='9'.*depth must be <= 5"):
+        from_dict({"env": {"depth": "9"}})
+    with pytest.raises(ConfigError, match=r"env\.task_sampler='nosuch'.*unknown task sampler"):
+        from_dict({"env": {"task_sampler": "nosuch"}})

@@ -844,3 +844,113 @@ def test_transforms_without_detector():
     roll = env.rollout(2, policy=lambda td: td.set(keys.ACTION, torch.tensor([2])))
     assert roll["next", keys.REWARD][0, :, 0].tolist() == [0.0, 1.0]
     assert roll["next", keys.TERMINATED][0, :, 0].tolist() == [False, True]
+
+
+# -- a wrong stack fails when it is built, with an error naming the fix (issue 10) --------------------------
+ORDER = "EventDetector -> QueryTurns or QueryAsAction -> BeliefProgression"
+
+
+def _base(num_envs=2):
+    return GridLTLEnv(num_envs=num_envs, seed=0)
+
+
+def test_query_transform_without_detector_fails_when_built():
+    """Used to fail at the first step with "zeros_like(): ... NoneType"."""
+    for query in (QueryTurns(), QueryAsAction()):
+        with pytest.raises(ValueError) as e:
+            TransformedEnv(_base(), Compose(query, BeliefProgression(PROPS)))
+        msg = str(e.value)
+        assert f"{type(query).__name__} reads 'detector_output'" in msg and "put an EventDetector before it" in msg
+        assert ORDER in msg
+
+
+@pytest.mark.parametrize("make, who, first", [
+    (lambda: (EventDetector(PROPS), BeliefProgression(PROPS), QueryTurns()), "QueryTurns", "BeliefProgression"),
+    (lambda: (EventDetector(PROPS), BeliefProgression(PROPS), QueryAsAction()), "QueryAsAction", "BeliefProgression"),
+    (lambda: (BeliefProgression(PROPS), EventDetector(PROPS)), "EventDetector", "BeliefProgression"),
+    (lambda: (EventDetector(PROPS), QueryTurns(), QueryTurns()), "QueryTurns", "query transform"),
+])
+def test_wrong_transform_order_fails_when_built(make, who, first):
+    with pytest.raises(ValueError) as e:
+        TransformedEnv(_base(), Compose(*make()))
+    msg = str(e.value)
+    assert msg.startswith(who) and first in msg and ORDER in msg
+
+
+def test_wrong_order_fails_when_appended():
+    env = TransformedEnv(_base(), Compose(EventDetector(PROPS), BeliefProgression(PROPS)))
+    with pytest.raises(ValueError, match="QueryTurns must come before BeliefProgression"):
+        env.append_transform(QueryTurns())
+    # the right order, built one transform at a time, is accepted and passes the spec check
+    env = TransformedEnv(_base(), EventDetector(PROPS))
+    env.append_transform(QueryTurns())
+    env.append_transform(BeliefProgression(PROPS, FixedTaskSampler([(TASK, TASK_U)])))
+    check_env_specs(env)
+
+
+def test_float_labels_fail_when_built():
+    """Used to fail at the first step inside the detector with a bitwise_and error."""
+    from torchrl.data import Unbounded
+    from torchrl.envs.transforms import Transform
+
+    class FloatLabels(Transform):  # a base env whose labeling function writes floats
+        def _call(self, td):
+            return td.set(keys.LABELS, td.get(keys.LABELS).float())
+
+        def _reset(self, td, td_reset):
+            return self._call(td_reset)
+
+        def transform_observation_spec(self, spec):
+            spec[keys.LABELS] = Unbounded(shape=spec[keys.LABELS].shape, dtype=torch.float32)
+            return spec
+
+    for later in (EventDetector(PROPS), BeliefProgression(PROPS)):
+        with pytest.raises(ValueError) as e:
+            TransformedEnv(_base(), Compose(FloatLabels(), later))
+        msg = str(e.value)
+        assert "'labels' must be bool [B, P]" in msg and "torch.float32" in msg and "write bool" in msg
+
+
+def test_missing_labels_and_wrong_propositions_fail_when_built():
+    # FrozenLake writes no labels: a LabelingFunction must come first
+    base = SerialEnv(1, lambda: GymEnv("FrozenLake-v1", is_slippery=False, categorical_action_encoding=True))
+    with pytest.raises(ValueError, match="EventDetector reads 'labels'.*put a LabelingFunction"):
+        TransformedEnv(base, EventDetector(FROZEN_PROPS))
+    with pytest.raises(ValueError, match="EventDetector has 5 propositions, but 'labels' has 12 columns"):
+        TransformedEnv(_base(), EventDetector(PROPS[:5]))
+
+
+@pytest.mark.parametrize("query, message", [
+    (lambda: QueryTurns(n_moves=4, noop_action=7), r"QueryTurns\(n_moves=4, noop_action=7\) does not fit the base "
+                                                   r"env's 5 actions \(0\.\.4\).*n_moves=None and noop_action=None"),
+    (lambda: QueryTurns(n_moves=6, noop_action=4), r"QueryTurns\(n_moves=6, noop_action=4\) does not fit"),
+    (lambda: QueryAsAction(n_moves=6, noop_action=4), r"QueryAsAction\(n_moves=6, noop_action=4\) does not fit the "
+                                                      r"base env's 5 actions"),
+    (lambda: QueryAsAction(n_moves=4, noop_action=5), r"noop_action the one that leaves the agent in place \(< 5\)"),
+])
+def test_moves_and_noop_must_fit_the_base_action_spec(query, message):
+    with pytest.raises(ValueError, match=message):
+        TransformedEnv(_base(), Compose(EventDetector(PROPS), query(), BeliefProgression(PROPS)))
+
+
+def test_noop_replacement_needs_a_categorical_action():
+    table = torch.zeros(16, len(FROZEN_PROPS), dtype=torch.bool)
+    base = SerialEnv(1, lambda: GymEnv("FrozenLake-v1", is_slippery=False))  # one-hot actions
+    with pytest.raises(ValueError, match=r"must be Categorical.*has OneHot.*categorical_action_encoding=True"):
+        TransformedEnv(base, Compose(LabelingFunction(FROZEN_PROPS, table=table), EventDetector(FROZEN_PROPS),
+                                     QueryTurns(n_moves=3, noop_action=0)))
+    with pytest.raises(ValueError, match=r"QueryAsAction needs n_moves and noop_action"):
+        QueryAsAction(n_moves=None, noop_action=None)
+
+
+def test_max_nodes_is_checked_against_the_task_sampler():
+    """env.max_nodes=34 used to pass and crash when a depth-4 task (35 nodes) was drawn."""
+    with pytest.raises(ValueError) as e:
+        make_grid_env(2, "ours", 0, max_nodes=34)
+    msg = str(e.value)
+    assert "max_nodes=34 is too small for the task sampler GridTaskSampler" in msg and "35 nodes" in msg
+    assert "pass max_nodes=35 or more" in msg
+    check_env_specs(make_grid_env(2, "ours", 0, max_nodes=35))
+    # progression grows until chains: 79 nodes for LTL2Action's Until_1_3_1_2, more than the default 64
+    with pytest.raises(ValueError, match=r"UntilTaskSampler: its largest formula .* has 79 nodes"):
+        make_grid_env(1, "ours", 0, task_sampler="Until_1_3_1_2")

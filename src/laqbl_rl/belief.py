@@ -166,6 +166,7 @@ class StepOutcome:
     truth_uncertain: bool  #: the truth completed the uncertain disjunction (r~ paid)
     completed_uncertain: bool  #: a belief branch that became true had completed the uncertain disjunction
     changed: bool  #: the belief changed (its graph tensors must be re-encoded)
+    completed_weight: float = 0.0  #: belief of the branches that are ``true`` when the episode ends
 
 
 class EpisodeBelief:
@@ -205,8 +206,9 @@ class EpisodeBelief:
         success = self.truth is TRUE
         truth_u = success and self.truth_u is TRUE
         completed_u = any(f is TRUE and u is TRUE for (f, u) in self.belief.weights)
+        completed_w = sum(w for (f, _), w in self.belief.weights.items() if f is TRUE)
         reward = (1.0 if success else 0.0) + (self.bonus if truth_u else 0.0)
-        return StepOutcome(True, reward, success, truth_u, completed_u, changed)
+        return StepOutcome(True, reward, success, truth_u, completed_u, changed, completed_w)
 
     def to_state(self) -> dict:
         return {

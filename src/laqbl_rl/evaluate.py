@@ -3,6 +3,12 @@
     python -m laqbl_rl.evaluate --env grid --policy scripted:reactive --episodes 1000 --seed 1 --json
     python -m laqbl_rl.evaluate --checkpoint runs/ours/checkpoint.pt --episodes 1000 --depth 5 --json
 
+The env settings (``--depth``, ``--detector``, ``--p-expert``, ``--p-high``, ``--p-low``,
+``--query-failure-prob``, ``--bonus``, ``--max-steps``, ``--render``) default to the checkpoint's training
+config (for ``--policy``: to the env's defaults, the paper's setting); each flag overrides its setting. The
+output lists the settings used, where they came from (``settings_from``) and which flags set them
+(``overrides``).
+
 Episodes are split evenly over ``--num-envs`` parallel envs (each runs its quota, so short episodes are
 not over-represented). Prints a table, or one JSON object with ``--json``.
 """
@@ -16,10 +22,16 @@ import sys
 
 import torch
 
+from . import keys
+from .env_options import RENDER_MODES, EnvOptions, PipeOptions
+from .methods import MOVE_PHASE
 from .metrics import EpisodeMetrics
 from .policies.scripted import SCRIPTED_POLICIES, ScriptedPolicy
+from .training.config import LossConfig
 
 __all__ = ["evaluate", "main", "make_env"]
+
+_DEFAULT_LOSS = LossConfig()
 
 
 def make_env(env: str, num_envs: int, method: str, seed: int, **options):
@@ -35,17 +47,23 @@ def make_env(env: str, num_envs: int, method: str, seed: int, **options):
 
 
 @torch.no_grad()
-def evaluate(env, policy, episodes: int, max_env_steps: int | None = None) -> dict:
-    """Run ``policy`` (callable td -> td) on the batched ``env`` until every env finished its quota."""
+def evaluate(env, policy, episodes: int, max_env_steps: int | None = None, gamma: float | None = None,
+             discount: str = "per_decision") -> dict:
+    """Run ``policy`` (callable td -> td) on the batched ``env`` until every env finished its quota.
+
+    With ``gamma``, the summary has ``discounted_return_mean`` on the clock of ``discount`` (the action
+    policy's decisions are the steps with ``phase`` 0, or every step in a stack without phases)."""
     b = env.batch_size[0]
     quota = math.ceil(episodes / b)
-    metrics = EpisodeMetrics(b, quota)
+    metrics = EpisodeMetrics(b, quota, gamma=gamma, discount=discount)
     td = env.reset()
     limit = max_env_steps or quota * 10 * 1000
     for _ in range(limit):
         td = policy(td)
+        phase = td.get(keys.PHASE, None)
+        decision = None if phase is None else phase == MOVE_PHASE
         out, td = env.step_and_maybe_reset(td)
-        metrics.update(out.get("next"))
+        metrics.update(out.get("next"), decision)
         if metrics.complete:
             break
     else:
@@ -59,7 +77,7 @@ def _trim(metrics: EpisodeMetrics, episodes: int) -> EpisodeMetrics:
     n = len(metrics)
     if n <= episodes:
         return metrics
-    out = EpisodeMetrics(metrics.num_envs)
+    out = EpisodeMetrics(metrics.num_envs, gamma=metrics.gamma, discount=metrics.discount)
     out.episodes = {k: v[:episodes] for k, v in metrics.episodes.items()}
     return out
 
@@ -72,9 +90,19 @@ def _format(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _env_defaults(env: str) -> dict:
+    """The env defaults (:class:`~laqbl_rl.env_options.EnvOptions`, the paper's setting) of the settings
+    an evaluation reports (those of a checkpoint's eval)."""
+    from .training.checkpoint import EVAL_SETTINGS
+
+    defaults = PipeOptions() if env == "pipe" else EnvOptions()
+    names = EVAL_SETTINGS + (("render",) if env == "pipe" else ())
+    return {k: getattr(defaults, k) for k in names}
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m laqbl_rl.evaluate", description=__doc__.split("\n")[0])
-    p.add_argument("--env", default="grid", choices=["grid", "pipe"])
+    p.add_argument("--env", default=None, choices=["grid", "pipe"], help="default: grid, or the checkpoint's")
     p.add_argument("--policy", default=None, help=f"scripted:{{{','.join(SCRIPTED_POLICIES)}}} or random")
     p.add_argument("--checkpoint", default=None, help="a training checkpoint (evaluates its learned policies)")
     p.add_argument("--method", default=None, help="env stack (default: ours, or the checkpoint's method)")
@@ -82,13 +110,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-envs", type=int, default=50)
     p.add_argument("--seed", type=int, default=10_000, help="episode seed (keep it distinct from training seeds)")
     p.add_argument("--map-seed", type=int, default=None, help="map of this training seed (default: --seed)")
-    p.add_argument("--depth", default="2-4", help="task depth: 2-4 (training distribution) or 5 (OOD)")
-    p.add_argument("--p-expert", type=float, default=0.5)
-    p.add_argument("--query-failure-prob", type=float, default=0.0)
-    p.add_argument("--bonus", type=float, default=0.4)
-    p.add_argument("--render", default=None, choices=["live", "cache"],
+    # env settings: None = the checkpoint's training config, else the env's default (the paper's setting)
+    p.add_argument("--depth", default=None, help="task depth: 2-4 (training distribution) or 5 (OOD)")
+    p.add_argument("--detector", default=None, help="event detector: expert_beginner | accuracy | perfect")
+    p.add_argument("--p-expert", type=float, default=None)
+    p.add_argument("--p-high", type=float, default=None)
+    p.add_argument("--p-low", type=float, default=None)
+    p.add_argument("--query-failure-prob", type=float, default=None)
+    p.add_argument("--bonus", type=float, default=None)
+    p.add_argument("--max-steps", type=int, default=None, help="episode length in env steps")
+    p.add_argument("--render", default=None, choices=list(RENDER_MODES),
                    help="pipe env: render every step (live, the default) or look up the pre-rendered images")
     p.add_argument("--num-workers", type=int, default=None, help="pipe env, render=live: render processes")
+    p.add_argument("--gamma", type=float, default=_DEFAULT_LOSS.gamma,
+                   help="discount of discounted_return_mean (default: the training default)")
+    p.add_argument("--discount", default=_DEFAULT_LOSS.discount, choices=["per_decision", "per_step"],
+                   help="clock of the discount: per decision of the action policy (the training default) "
+                        "or per env step")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     return p
 
@@ -102,12 +140,12 @@ def main(argv=None) -> int:
         print("error: --episodes and --num-envs must be >= 1", file=sys.stderr)
         return 2
     torch.set_num_threads(1)
-    options = dict(depth=args.depth, p_expert=args.p_expert, query_failure_prob=args.query_failure_prob,
-                   bonus=args.bonus, map_seed=args.map_seed)
-    if args.env == "pipe":
-        options.update({k: v for k, v in (("render", args.render), ("num_workers", args.num_workers))
-                        if v is not None})
-    elif args.render is not None or args.num_workers is not None:
+    # the settings given on the command line; the others are the checkpoint's, else the env's defaults
+    options = {k: v for k, v in dict(depth=args.depth, detector=args.detector, p_expert=args.p_expert,
+                                     p_high=args.p_high, p_low=args.p_low, query_failure_prob=args.query_failure_prob,
+                                     bonus=args.bonus, max_steps=args.max_steps, map_seed=args.map_seed,
+                                     render=args.render, num_workers=args.num_workers).items() if v is not None}
+    if args.checkpoint is None and (args.env or "grid") != "pipe" and ("render" in options or "num_workers" in options):
         print("error: --render and --num-workers apply to --env pipe only", file=sys.stderr)
         return 2
     num_envs = min(args.num_envs, args.episodes)
@@ -118,9 +156,14 @@ def main(argv=None) -> int:
             env, policy, info = load_policy_for_eval(args.checkpoint, args.env, num_envs, args.seed, args.method,
                                                      **options)
             name = f"checkpoint:{args.checkpoint}"
+            env_name, method, used = info["env"], info["method"], {**info["settings"], "settings_from": "checkpoint"}
+            used["overrides"] = info["overrides"]
         else:
-            method = args.method or "ours"
-            env = make_env(args.env, num_envs, method, args.seed, **options)
+            env_name, method = args.env or "grid", args.method or "ours"
+            env = make_env(env_name, num_envs, method, args.seed, **options)
+            used = {**_env_defaults(env_name), "map_seed": args.seed, **options, "settings_from": "env defaults"}
+            used.pop("num_workers", None)
+            used["overrides"] = sorted(k for k in options if k != "num_workers")
             kind, _, behaviour = args.policy.partition(":")
             if kind == "scripted":
                 policy = ScriptedPolicy(env, behaviour)
@@ -129,11 +172,12 @@ def main(argv=None) -> int:
             else:
                 raise ValueError(f"unknown policy {args.policy!r}; use scripted:<name> or random")
             name = args.policy
-        summary = evaluate(env, policy, args.episodes)
+        summary = evaluate(env, policy, args.episodes, gamma=args.gamma, discount=args.discount)
     except (ValueError, FileNotFoundError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    summary = {"policy": name, "env": args.env, "depth": args.depth, "seed": args.seed, **summary}
+    summary = {"policy": name, "env": env_name, "method": method, "seed": args.seed, **used, "gamma": args.gamma,
+               "discount": args.discount, **summary}
     print(json.dumps(summary) if args.json else _format(summary))
     return 0
 

@@ -14,6 +14,7 @@ STEP_COUNT = "step_count"  #: int64 [B,1]: env steps taken in this episode (move
 # -- EventDetector -------------------------------------------------------------------------------
 DETECTOR_OUTPUT = "detector_output"  #: float [B,P+1]: O(p|s) over P' = P + null (last column)
 DETECTOR_KIND = "detector_kind"  #: int64 [B]: which detector this episode drew (evaluation only)
+UNCERTAIN_CELL = "uncertain_cell"  #: bool [B]: the true event here lies in an uncertain group (an ab cell)
 
 # -- QueryTurns / QueryAsAction / RegularQuery -----------------------------------------------------
 QUERY = "query"  #: int64 [B]: the query policy's decision (1 = query the detector)
@@ -24,6 +25,7 @@ QUERY_FAILED = "query_failed"  #: bool [B]: a query on an empty cell ended the e
 QUERY_COUNT = "query_count"  #: int64 [B]: queries so far this episode
 EMPTY_QUERY_COUNT = "empty_query_count"  #: int64 [B]: queries on cells with no event so far
 EMPTY_VISIT_COUNT = "empty_visit_count"  #: int64 [B]: move steps that ended on an empty cell (NEs)
+UNCERTAIN_QUERY_COUNT = "uncertain_query_count"  #: int64 [B]: queries on an uncertain (ab) cell that reached the belief
 
 # -- BeliefProgression ---------------------------------------------------------------------------
 BELIEF_TOKENS = "belief_tokens"  #: int16 [B,K,N]: node token ids of the K formula graphs (0 = pad)
@@ -35,6 +37,7 @@ SUCCESS = "success"  #: bool [B]: the episode ended with psi_truth = true
 COMPLETED_UNCERTAIN = "completed_uncertain"  #: bool [B]: ended by a belief branch completing the uncertain disjunct
 TRUTH_UNCERTAIN = "truth_uncertain"  #: bool [B]: the truth completed the uncertain disjunct (r~ paid)
 PRUNED_MASS = "pruned_mass"  #: float32 [B]: belief mass dropped by the K cap this episode
+COMPLETED_WEIGHT = "completed_weight"  #: float32 [B]: at the end, the belief of the branches that became true
 
 REWARD = "reward"
 DONE = "done"

@@ -6,33 +6,28 @@ the uncertain event detector, query steps and the reward are added by transforms
 
 from __future__ import annotations
 
-import numbers
-
 import torch
-from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
+from torchrl.data import Bounded, TensorSpec
 
-from laqbl_rl.envs.cells import CellMoves
-from laqbl_rl.keys import ACTION, DONE, LABELS, OBSERVATION, REWARD, STEP_COUNT, TERMINATED, TRUNCATED
+from laqbl_rl.envs.cells import (  # noqa: F401 - the cell codes and moves, importable from here too
+    AB_CELL,
+    DOWN,
+    EMPTY,
+    LEFT,
+    MOVES,
+    NUM_MOVES,
+    RIGHT,
+    STAY,
+    UP,
+    CellGridEnv,
+)
 
 GRID_SIZE = 7  #: side of the square map
 CENTRE = GRID_SIZE // 2  #: the agent's start row and column: (3, 3); never an event cell
-EMPTY = -1  #: ``event_map`` value of a cell without event
-AB_CELL = -2  #: ``event_map`` value of the "ab" cells (uncertain group 0); group g is stored as ``-2 - g``
-
-#: (d_row, d_col) of each action; row 0 is the top row of the image, column 0 its left column.
-MOVES = ((-1, 0), (0, 1), (1, 0), (0, -1), (0, 0))
-UP, RIGHT, DOWN, LEFT, STAY = range(5)
-NUM_MOVES = 4  #: the paper's policies choose among actions 0..3 only; 4 (stay) is for query steps
 CELLS_PER_UNCERTAIN_GROUP = 2  #: how many cells each uncertain group (the "ab" cell) occupies
 
 
-def _is_int(x) -> bool:
-    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
-
-
-class GridLTLEnv(CellMoves, EnvBase):
+class GridLTLEnv(CellGridEnv):
     """LetterWorld-style 7x7 grid with 10 unique events and one uncertain "ab" event placed twice.
 
     The map of the paper's grid experiments (Sections V.A-V.B): the events ``c``..``l`` each occupy one
@@ -100,7 +95,7 @@ class GridLTLEnv(CellMoves, EnvBase):
     propositions = ("a", "b", "c", "d", "e", "f", "g", "h", "i", "j", "k", "l")
     uncertain_groups = (("a", "b"),)
     toroidal = True  #: moves wrap round the borders
-    grid_cols = GRID_SIZE
+    grid_rows = grid_cols = GRID_SIZE
 
     def __init__(
         self,
@@ -111,28 +106,14 @@ class GridLTLEnv(CellMoves, EnvBase):
         device: torch.device | str = "cpu",
         map_seed: int | None = None,
     ) -> None:
-        if not _is_int(num_envs) or num_envs < 1:
-            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-        if not _is_int(max_steps) or max_steps < 1:
-            raise ValueError(f"max_steps must be an int >= 1, got {max_steps!r}")
-        if seed is not None and not _is_int(seed):
-            raise TypeError(f"seed must be an int or None, got {seed!r}")
-        num_envs, max_steps = int(num_envs), int(max_steps)
-        if map_seed is not None and (isinstance(map_seed, bool) or not isinstance(map_seed, int)):
-            raise TypeError(f"map_seed must be an int or None, got {map_seed!r}")
+        super().__init__(num_envs, seed, max_steps, device, map_seed)
         if map_seed is not None and new_map_each_episode:
             raise ValueError("map_seed fixes one map; it cannot be combined with new_map_each_episode=True")
         if not isinstance(new_map_each_episode, bool):
             raise TypeError(f"new_map_each_episode must be a bool, got {new_map_each_episode!r}")
-        super().__init__(device=torch.device(device), batch_size=torch.Size([num_envs]))
-        self.num_envs = num_envs
-        self.max_steps = max_steps
         self.new_map_each_episode = new_map_each_episode
-        self.map_seed = map_seed
         self._build_tables()
-        self._make_specs()
-        self._arange = torch.arange(num_envs, device=self.device)
-        self._rng = torch.Generator(device="cpu")  # draws happen on the CPU, results move to self.device
+        self._build_cells()
         self.set_seed(seed)
 
     # -- construction ---------------------------------------------------------------------------------
@@ -158,44 +139,12 @@ class GridLTLEnv(CellMoves, EnvBase):
             for p in group:
                 membership[-2 - g + self._code_offset, props.index(p)] = True
         self._membership = membership.to(self.device)
-        self._group_members = [torch.tensor([props.index(p) for p in group]) for group in groups]
-        # _next_cell[cell, action]: the flat cell index (row * 7 + col) reached, wrapping round the torus
-        rows, cols = torch.arange(n_cells) // GRID_SIZE, torch.arange(n_cells) % GRID_SIZE
-        moves = torch.tensor(MOVES, dtype=torch.int64)
-        nxt_rows = (rows[:, None] + moves[None, :, 0]) % GRID_SIZE
-        nxt_cols = (cols[:, None] + moves[None, :, 1]) % GRID_SIZE
-        self._next_cell = (nxt_rows * GRID_SIZE + nxt_cols).to(self.device)  # int64 [49, 5]
         self._agent_planes = torch.eye(n_cells, dtype=torch.float32, device=self.device)  # row = cell
-        self._centre_cell = centre
+        self._start_cell = centre
 
-    def _make_specs(self) -> None:
+    def _observation_spec(self) -> TensorSpec:
         B, P, S = self.num_envs, len(self.propositions), GRID_SIZE
-        dev = self.device
-        self.full_observation_spec = Composite(
-            {
-                OBSERVATION: Bounded(0.0, 1.0, shape=(B, P + 1, S, S), dtype=torch.float32, device=dev),
-                LABELS: Binary(n=P, shape=(B, P), dtype=torch.bool, device=dev),
-                STEP_COUNT: Bounded(0, self.max_steps, shape=(B, 1), dtype=torch.int64, device=dev),
-            },
-            shape=(B,),
-            device=dev,
-        )
-        self.full_action_spec = Composite(
-            {ACTION: Categorical(len(MOVES), shape=(B,), dtype=torch.int64, device=dev)},
-            shape=(B,),
-            device=dev,
-        )
-        self.full_reward_spec = Composite(
-            {REWARD: Unbounded(shape=(B, 1), dtype=torch.float32, device=dev)}, shape=(B,), device=dev
-        )
-        self.full_done_spec = Composite(
-            {
-                key: Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev)
-                for key in (DONE, TERMINATED, TRUNCATED)
-            },
-            shape=(B,),
-            device=dev,
-        )
+        return Bounded(0.0, 1.0, shape=(B, P + 1, S, S), dtype=torch.float32, device=self.device)
 
     # -- maps -----------------------------------------------------------------------------------------
     @staticmethod
@@ -241,78 +190,30 @@ class GridLTLEnv(CellMoves, EnvBase):
         """float32 [n, 12, 7, 7]: the event channels of the observation for the given maps."""
         return self._membership[maps + self._code_offset].permute(0, 3, 1, 2).to(torch.float32)
 
-    def _cell_labels_of(self, maps: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
-        """bool [n, 49, 12]: the labels at every cell, given the maps and the episodes' group truth."""
-        code = maps.flatten(1)  # [n, 49]
-        group = (-2 - code).clamp(min=0)
-        event = torch.where(code <= AB_CELL, truth.gather(1, group), code)  # -1 = no event
-        onehot = torch.nn.functional.one_hot(event.clamp(min=0), len(self.propositions)).bool()
-        return onehot & (event >= 0).unsqueeze(-1)
-
-    def _draw_truth(self, n: int) -> torch.Tensor:
-        """int64 [n, G]: for each uncertain group, the proposition it stands for this episode."""
-        cols = [
-            members[torch.randint(len(members), (n,), generator=self._rng)]
-            for members in self._group_members
-        ]
-        return torch.stack(cols, dim=1).to(self.device)
-
-    # -- public state ---------------------------------------------------------------------------------
-    @property
-    def group_truth(self) -> torch.Tensor:
-        """int64 [B, G]: the proposition index each uncertain group stands for this episode."""
-        return self._group_truth
-
-    # -- EnvBase --------------------------------------------------------------------------------------
-    def _set_seed(self, seed: int | None) -> None:
-        if seed is None:
-            seed = int(torch.randint(0, 2**62, (), dtype=torch.int64).item())
-        self._rng.manual_seed(int(seed))
+    # -- the hooks of CellGridEnv ---------------------------------------------------------------------
+    def _new_maps(self) -> None:
         B = self.num_envs
         if self.new_map_each_episode:
             self.event_map = self._draw_maps(B)
         elif self.map_seed is None:
             self.event_map = self._draw_maps(1).expand(B, -1, -1).clone()
-        else:  # the map is a function of map_seed alone; `seed` drives only the episodes
+        else:  # the map is a function of map_seed alone; the seed drives only the episodes
             episode_rng = self._rng
             self._rng = torch.Generator(device="cpu").manual_seed(self.map_seed)
             self.event_map = self._draw_maps(1).expand(B, -1, -1).clone()
             self._rng = episode_rng
         self._event_obs = self._channels(self.event_map)
-        self._group_truth = self._draw_truth(B)
-        self._cell_labels = self._cell_labels_of(self.event_map, self._group_truth)
-        self._cell = torch.full((B,), self._centre_cell, dtype=torch.int64, device=self.device)
-        self._step_count = torch.zeros(B, 1, dtype=torch.int64, device=self.device)
 
-    def _observe(self) -> TensorDict:
+    def _redraw_maps(self, rows: torch.Tensor, n: int) -> None:
+        if self.new_map_each_episode:
+            event_map = self.event_map.clone()
+            event_map[rows] = self._draw_maps(n)
+            self.event_map = event_map
+            event_obs = self._event_obs.clone()
+            event_obs[rows] = self._channels(event_map[rows])
+            self._event_obs = event_obs
+
+    def _observation(self) -> torch.Tensor:
         B, S = self.num_envs, GRID_SIZE
         agent = self._agent_planes[self._cell].view(B, 1, S, S)
-        obs = torch.cat([self._event_obs, agent], dim=1)
-        return self._cell_tensordict(obs)
-
-    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        rows = self._reset_rows(tensordict)
-        n = int(rows.sum().item())
-        if n > 0:
-            if self.new_map_each_episode:
-                event_map = self.event_map.clone()
-                event_map[rows] = self._draw_maps(n)
-                self.event_map = event_map
-                event_obs = self._event_obs.clone()
-                event_obs[rows] = self._channels(event_map[rows])
-                self._event_obs = event_obs
-            truth = self._group_truth.clone()
-            truth[rows] = self._draw_truth(n)
-            self._group_truth = truth
-            cell_labels = self._cell_labels.clone()
-            cell_labels[rows] = self._cell_labels_of(self.event_map[rows], truth[rows])
-            self._cell_labels = cell_labels
-            self._cell = torch.where(rows, self._centre_cell, self._cell)
-            self._step_count = torch.where(rows.unsqueeze(1), 0, self._step_count)
-        return self._observe()
-
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        self._move(tensordict)
-        out = self._observe()
-        out.set(REWARD, torch.zeros(self.num_envs, 1, dtype=torch.float32, device=self.device))
-        return out
+        return torch.cat([self._event_obs, agent], dim=1)

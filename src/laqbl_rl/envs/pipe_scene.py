@@ -57,19 +57,8 @@ from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.registration import register_env
 
-from .pipe import (
-    EVENT_LAYOUT,
-    EVENTS,
-    GAUGE_CELL,
-    GRID_COLS,
-    GRID_ROWS,
-    IMAGE_HEIGHT,
-    IMAGE_WIDTH,
-    START_CELL,
-    VulkanDriverError,
-    check_vulkan,
-    vulkan_fix_message,
-)
+from .pipe_layout import EVENT_LAYOUT, EVENTS, GAUGE_CELL, GRID_COLS, GRID_ROWS, IMAGE_HEIGHT, IMAGE_WIDTH, START_CELL
+from .vulkan import VulkanDriverError, check_vulkan, vulkan_fix_message
 
 __all__ = [
     "ENV_ID",

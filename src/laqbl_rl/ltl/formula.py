@@ -11,6 +11,7 @@ Operators: ``true``, ``false``, proposition (any identifier, multi-character nam
 from __future__ import annotations
 
 import re
+import reprlib
 import weakref
 from collections.abc import Iterator
 
@@ -52,6 +53,7 @@ RESERVED = frozenset({"true", "false", "X", "F", "G", "U", "True", "False"})
 # Weak values: a formula nobody holds is forgotten. A key holds the ids of the arguments, which the
 # (live) formula keeps alive, so an id is never reused while its entry exists.
 _TABLE: weakref.WeakValueDictionary[tuple, Formula] = weakref.WeakValueDictionary()
+_NO_PROPS: frozenset[str] = frozenset()
 
 
 class Formula:
@@ -62,6 +64,7 @@ class Formula:
         args: the operand formulas (empty for constants and propositions).
         name: the proposition's name (``None`` for other operators).
         size: number of nodes of the syntax tree.
+        props: the set of proposition names that occur in it.
     """
 
     __slots__ = ("__weakref__", "_text", "args", "name", "op", "props", "size")
@@ -84,9 +87,15 @@ class Formula:
             object.__setattr__(f, "op", op)
             object.__setattr__(f, "args", args)
             object.__setattr__(f, "name", name)
-            object.__setattr__(f, "size", 1 + sum(a.size for a in args))
-            props = frozenset((name,)) if op == "prop" else frozenset().union(*(a.props for a in args))
-            object.__setattr__(f, "props", props)
+            if not args:
+                object.__setattr__(f, "size", 1)
+                object.__setattr__(f, "props", frozenset((name,)) if op == "prop" else _NO_PROPS)
+            elif len(args) == 1:
+                object.__setattr__(f, "size", 1 + args[0].size)
+            else:
+                object.__setattr__(f, "size", 1 + args[0].size + args[1].size)
+            # ``props`` of a compound formula is computed when first read (``__getattr__``): building and
+            # printing a deep formula over many propositions never makes a set per node
             object.__setattr__(f, "_text", None)
             _TABLE[key] = f
         return f
@@ -94,9 +103,17 @@ class Formula:
     def __setattr__(self, key, value):
         raise AttributeError("Formula is immutable")
 
+    def __getattr__(self, key):
+        # only called when ordinary lookup fails, i.e. for a ``props`` slot not filled yet
+        if key == "props":
+            return _fill_props(self)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {key!r}")
+
     # Structural equality is identity thanks to hash-consing; keep object's eq/hash.
     def __reduce__(self):
-        return (_rebuild, (self.to_tuple(),))
+        # the text, not the prefix tuple: a flat string pickles at any nesting depth (the pickler recurses
+        # into nested tuples), and ``parse`` reads it back to this very object
+        return (_rebuild, (str(self),))
 
     def __copy__(self):
         return self
@@ -118,14 +135,31 @@ class Formula:
 
     # -- conversions ---------------------------------------------------------------------------------
     def to_tuple(self):
-        """LTL2Action's prefix tuple: ``('until', ('not', 'a'), 'b')``; constants ``'True'``/``'False'``."""
-        if self.op == "true":
-            return "True"
-        if self.op == "false":
-            return "False"
-        if self.op == "prop":
-            return self.name
-        return (self.op, *(a.to_tuple() for a in self.args))
+        """LTL2Action's prefix tuple: ``('until', ('not', 'a'), 'b')``; constants ``'True'``/``'False'``.
+
+        Built with an explicit stack, so any depth converts (a shared subformula gives one shared tuple)."""
+        leaf = _leaf_tuple(self)
+        if leaf is not None:
+            return leaf
+        done: dict[Formula, object] = {}
+        stack = [self]
+        while stack:
+            f = stack[-1]
+            if f in done:
+                stack.pop()
+                continue
+            leaf = _leaf_tuple(f)
+            if leaf is not None:
+                done[f] = leaf
+                stack.pop()
+                continue
+            todo = [a for a in f.args if a not in done]
+            if todo:
+                stack.extend(todo)
+                continue
+            stack.pop()
+            done[f] = (f.op, *(done[a] for a in f.args))
+        return done[self]
 
     @property
     def is_constant(self) -> bool:
@@ -140,7 +174,54 @@ class Formula:
             stack.extend(reversed(f.args))
 
 
+_PROPS_SLOT = Formula.__dict__["props"]
+
+
+def _fill_props(f: Formula) -> frozenset[str]:
+    """Compute and store ``props`` of ``f`` and of its subformulas that lack it (explicit stack). A
+    unary formula shares its operand's set, a binary one an operand's set that contains the other's."""
+    get = _PROPS_SLOT.__get__
+    stack = [f]
+    while stack:
+        g = stack[-1]
+        sets = []
+        todo = []
+        for a in g.args:
+            try:
+                sets.append(get(a))
+            except AttributeError:
+                todo.append(a)
+        if todo:
+            stack.extend(todo)
+            continue
+        stack.pop()
+        if len(sets) == 1:
+            props = sets[0]
+        else:
+            px, py = sets
+            props = px if py <= px else py if px <= py else px | py
+        object.__setattr__(g, "props", props)
+    return get(f)
+
+
+def _leaf_tuple(f: Formula):
+    op = f.op
+    if op == "prop":
+        return f.name
+    if op == "true":
+        return "True"
+    if op == "false":
+        return "False"
+    return None
+
+
 def _rebuild(t) -> Formula:
+    # pickles hold the formula's text; older pickles held its prefix tuple (a leaf tuple is a name or a
+    # constant, which ``parse`` reads the same way)
+    if isinstance(t, str):
+        from .syntax import parse
+
+        return parse(t)
     return from_tuple(t)
 
 
@@ -210,25 +291,65 @@ _BUILD = {
 }
 
 
+class _Apply:
+    """Work item of :func:`from_tuple`: build ``op`` from the last ``arity`` values; ``ref`` is the id of the
+    tuple or list being converted (to detect a list that contains itself)."""
+
+    __slots__ = ("arity", "build", "ref")
+
+    def __init__(self, build, arity: int, ref: int):
+        self.build, self.arity, self.ref = build, arity, ref
+
+
+def _show(t) -> str:
+    try:
+        return repr(t)
+    except RecursionError:  # a very deeply nested tuple
+        return reprlib.repr(t)
+
+
 def from_tuple(t) -> Formula:
-    """Convert LTL2Action's prefix tuples (``('and', 'a', ('eventually', 'b'))``) to a :class:`Formula`."""
-    if isinstance(t, Formula):
-        return t
-    if isinstance(t, str):
-        if t in ("True", "true"):
-            return TRUE
-        if t in ("False", "false"):
-            return FALSE
-        return prop(t)
-    if isinstance(t, (tuple, list)) and t and isinstance(t[0], str):
-        op, *rest = t
-        if op not in _BUILD:
-            raise ValueError(f"unknown operator {op!r} in tuple {t!r}; known: {sorted(_BUILD)}")
-        arity = OPERATORS[op]
-        if len(rest) != arity:
-            raise ValueError(f"operator {op!r} takes {arity} argument(s), got {len(rest)} in {t!r}")
-        return _BUILD[op](*(from_tuple(x) for x in rest))
-    raise ValueError(f"cannot read {t!r} as an LTL2Action formula tuple")
+    """Convert LTL2Action's prefix tuples (``('and', 'a', ('eventually', 'b'))``) to a :class:`Formula`.
+
+    Lists are read as tuples, and a :class:`Formula` inside stands for itself. Any depth converts
+    (explicit stack); nodes are checked root first, operands left to right."""
+    values: list[Formula] = []
+    stack: list = [t]
+    open_refs: set[int] = set()  # the tuples/lists being converted: one met again inside itself is a cycle
+    while stack:
+        item = stack.pop()
+        if item.__class__ is _Apply:
+            n = item.arity
+            args = values[-n:]
+            del values[-n:]
+            values.append(item.build(*args))
+            open_refs.discard(item.ref)
+            continue
+        if isinstance(item, Formula):
+            values.append(item)
+        elif isinstance(item, str):
+            if item in ("True", "true"):
+                values.append(TRUE)
+            elif item in ("False", "false"):
+                values.append(FALSE)
+            else:
+                values.append(prop(item))
+        elif isinstance(item, (tuple, list)) and item and isinstance(item[0], str):
+            op, *rest = item
+            if op not in _BUILD:
+                raise ValueError(f"unknown operator {op!r} in tuple {_show(item)}; known: {sorted(_BUILD)}")
+            arity = OPERATORS[op]
+            if len(rest) != arity:
+                raise ValueError(f"operator {op!r} takes {arity} argument(s), got {len(rest)} in {_show(item)}")
+            ref = id(item)
+            if ref in open_refs:
+                raise ValueError(f"cannot read a cyclic structure as an LTL2Action formula tuple: {_show(item)}")
+            open_refs.add(ref)
+            stack.append(_Apply(_BUILD[op], arity, ref))
+            stack.extend(reversed(rest))
+        else:
+            raise ValueError(f"cannot read {_show(item)} as an LTL2Action formula tuple")
+    return values[0]
 
 
 def to_tuple(f: Formula):

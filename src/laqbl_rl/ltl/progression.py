@@ -45,6 +45,12 @@ __all__ = [
 
 CACHE_LIMIT = 2_000_000
 
+#: formulas (pairs, for :func:`implies`) of up to this many nodes are handled by the plain recursive
+#: functions below (fast on the small formulas of the hot path; their depth, hence the Python recursion,
+#: is bounded by this); larger ones by explicit-stack versions of the same rules, which work at any depth
+#: and width and give the same results.
+RECURSION_NODES = 100
+
 
 class CoSafeError(ValueError):
     """Progression met a negation of a non-proposition, which co-safe LTL does not allow."""
@@ -82,7 +88,10 @@ def implies(x: Formula, y: Formula) -> bool:
     key = (x, y)
     r = _implies_cache.get(key)
     if r is None:
-        r = _remember(_implies_cache, key, _implies(x, y))
+        if x.size + y.size <= RECURSION_NODES:
+            r = _remember(_implies_cache, key, _implies(x, y))
+        else:
+            r = _remember(_implies_cache, key, _implies_iterative(x, y))
     return r
 
 
@@ -122,6 +131,84 @@ def _implies(x: Formula, y: Formula) -> bool:
         c, d = y.args
         return implies(a, c) and implies(b, d)
     return False
+
+
+def _implies_steps(x: Formula, y: Formula):
+    """:func:`_implies` as a generator, for :func:`_implies_iterative`: the same rules in the same order,
+    with each ``implies(p, q)`` replaced by ``(yield (p, q))`` (the driver sends the answer back)."""
+    xo, yo = x.op, y.op
+    if xo == "or":
+        return (yield (x.args[0], y)) and (yield (x.args[1], y))
+    if yo == "and":
+        return (yield (x, y.args[0])) and (yield (x, y.args[1]))
+    if xo == "and" and ((yield (x.args[0], y)) or (yield (x.args[1], y))):
+        return True
+    if yo == "or" and ((yield (x, y.args[0])) or (yield (x, y.args[1]))):
+        return True
+    if yo == "eventually":
+        target = y.args[0]
+        if (yield (x, target)):
+            return True
+        if xo == "eventually" and (yield (x.args[0], y)):
+            return True
+        if xo == "next" and (yield (x.args[0], y)):
+            return True
+        if xo == "until" and (yield (x.args[1], y)):
+            return True
+        if xo == "always" and (yield (x.args[0], y)):
+            return True
+        return False
+    if xo == "always":
+        if (yield (x.args[0], y)):
+            return True
+        if yo == "always" and (yield (x.args[0], y.args[0])):
+            return True
+        return False
+    if xo == "next" and yo == "next":
+        return (yield (x.args[0], y.args[0]))
+    if xo == "until" and yo == "until":
+        a, b = x.args
+        c, d = y.args
+        return (yield (a, c)) and (yield (b, d))
+    return False
+
+
+def _implies_iterative(x: Formula, y: Formula) -> bool:
+    """:func:`_implies` for large formulas: the rules of :func:`_implies_steps` driven with an explicit
+    stack (any depth). Answers go into the shared cache, as with :func:`_implies`, and into a memo of this
+    call (the shared cache may be cleared meanwhile); a small sub-question goes to :func:`implies`."""
+    memo: dict[tuple[Formula, Formula], bool] = {}
+    cache_get, memo_get = _implies_cache.get, memo.get
+    stack: list = []
+    key = (x, y)
+    steps = _implies_steps(x, y)
+    answer = None
+    while True:
+        try:
+            question = steps.send(answer)
+        except StopIteration as done:
+            answer = done.value
+            memo[key] = answer
+            _remember(_implies_cache, key, answer)
+            if not stack:
+                return answer
+            key, steps = stack.pop()
+            continue
+        a, b = question
+        if a is b or a is FALSE or b is TRUE:
+            answer = True
+        elif a.props.isdisjoint(b.props):
+            answer = False
+        else:
+            answer = cache_get(question)
+            if answer is None:
+                answer = memo_get(question)
+                if answer is None:
+                    if a.size + b.size <= RECURSION_NODES:
+                        answer = implies(a, b)
+                    else:
+                        stack.append((key, steps))
+                        key, steps = question, _implies_steps(a, b)
 
 
 # -- simplifying constructors ---------------------------------------------------------------------
@@ -201,8 +288,37 @@ def simplify(f: Formula) -> Formula:
         return f
     r = _simplify_cache.get(f)
     if r is None:
+        if f.size > RECURSION_NODES:
+            return _simplify_iterative(f)
         r = _remember(_simplify_cache, f, _SIMPLE[f.op](*(simplify(a) for a in f.args)))
     return r
+
+
+def _simplify_iterative(f: Formula) -> Formula:
+    """:func:`simplify` bottom-up with an explicit stack (any depth)."""
+    done: dict[Formula, Formula] = {}  # this call's results (the shared cache may be cleared meanwhile)
+    stack = [f]
+    while stack:
+        g = stack[-1]
+        if g in done:
+            stack.pop()
+            continue
+        if g.op in ("true", "false", "prop"):
+            done[g] = g
+            stack.pop()
+            continue
+        r = _simplify_cache.get(g)
+        if r is not None:
+            done[g] = r
+            stack.pop()
+            continue
+        todo = [a for a in g.args if a not in done]
+        if todo:
+            stack.extend(reversed(todo))
+            continue
+        stack.pop()
+        done[g] = _remember(_simplify_cache, g, _SIMPLE[g.op](*(done[a] for a in g.args)))
+    return done[f]
 
 
 # -- progression ----------------------------------------------------------------------------------
@@ -212,14 +328,35 @@ def progress(formula: Formula, true_props: AbstractSet[str] | Iterable[str] = fr
 
     Raises :class:`CoSafeError` if progression has to negate something other than a proposition.
     """
-    sigma = true_props if isinstance(true_props, frozenset) else frozenset(true_props)
+    if isinstance(true_props, frozenset):
+        sigma = true_props
+    else:
+        if isinstance(true_props, (str, bytes)):
+            raise _bare_string("progress", true_props)
+        sigma = frozenset(true_props)
     key = (formula, sigma)
     r = _progress_cache.get(key)
     if r is None:
         if not isinstance(formula, Formula):
             raise TypeError(f"progress() takes a Formula, got {type(formula).__name__}; use ltl.parse(text)")
-        r = _remember(_progress_cache, key, _prog(simplify(formula), sigma))
+        f = simplify(formula)
+        r = _remember(_progress_cache, key, _prog(f, sigma) if f.size <= RECURSION_NODES else _prog_iterative(f, sigma))
     return r
+
+
+def _bare_string(where: str, value) -> TypeError:
+    return TypeError(
+        f"{where}() takes the set of true propositions as a set or frozenset of proposition names, e.g. "
+        f"{{'a'}} or frozenset({{'a', 'b'}}), not a bare {type(value).__name__} ({value!r} would be read as "
+        "the set of its characters)"
+    )
+
+
+def _cosafe_error(f: Formula) -> CoSafeError:
+    return CoSafeError(
+        f"cannot progress the negation {f}: co-safe LTL negates only propositions; "
+        "push the negation inward (e.g. !F a is G !a) before progressing"
+    )
 
 
 def _prog(f: Formula, s: frozenset) -> Formula:
@@ -231,10 +368,7 @@ def _prog(f: Formula, s: frozenset) -> Formula:
     if op == "not":
         a = f.args[0]
         if a.op != "prop":
-            raise CoSafeError(
-                f"cannot progress the negation {f}: co-safe LTL negates only propositions; "
-                "push the negation inward (e.g. !F a is G !a) before progressing"
-            )
+            raise _cosafe_error(f)
         return FALSE if a.name in s else TRUE
     if op == "and":
         return and_(_prog(f.args[0], s), _prog(f.args[1], s))
@@ -252,8 +386,60 @@ def _prog(f: Formula, s: frozenset) -> Formula:
     raise AssertionError(op)
 
 
+def _prog_iterative(f: Formula, s: frozenset) -> Formula:
+    """:func:`_prog` bottom-up with an explicit stack (any depth). Operands are visited in the order
+    :func:`_prog` visits them, so the same negation is reported if several break co-safety."""
+    done: dict[Formula, Formula] = {}
+    stack: list[tuple[Formula, bool]] = [(f, False)]
+    while stack:
+        g, operands_done = stack.pop()
+        op = g.op
+        if operands_done:
+            if op == "and":
+                done[g] = and_(done[g.args[0]], done[g.args[1]])
+            elif op == "or":
+                done[g] = or_(done[g.args[0]], done[g.args[1]])
+            elif op == "eventually":
+                done[g] = or_(done[g.args[0]], g)
+            elif op == "always":
+                done[g] = and_(done[g.args[0]], g)
+            else:  # until
+                a, b = g.args
+                done[g] = or_(done[b], and_(done[a], g))
+            continue
+        if g in done:
+            continue
+        if op == "true" or op == "false":
+            done[g] = g
+        elif op == "prop":
+            done[g] = TRUE if g.name in s else FALSE
+        elif op == "not":
+            a = g.args[0]
+            if a.op != "prop":
+                raise _cosafe_error(g)
+            done[g] = FALSE if a.name in s else TRUE
+        elif op == "next":
+            done[g] = g.args[0]
+        else:
+            stack.append((g, True))
+            if op == "until":  # _prog progresses b, then a
+                stack.append((g.args[0], False))
+                stack.append((g.args[1], False))
+            else:
+                stack.extend((a, False) for a in reversed(g.args))
+    return done[f]
+
+
 def progress_trace(formula: Formula, trace: Iterable[AbstractSet[str]]) -> Formula:
-    """Progress through each step of ``trace`` in turn (stops early once a constant is reached)."""
+    """Progress through each step of ``trace`` in turn (stops early once a constant is reached).
+
+    ``trace`` is an iterable of sets of true propositions (``[{"a"}, set(), {"b"}]``); a bare string as
+    the trace, or as a step progressed through, raises ``TypeError`` (as in :func:`progress`)."""
+    if isinstance(trace, (str, bytes)):
+        raise TypeError(
+            f"progress_trace() takes a sequence of sets of true propositions, e.g. [{{'a'}}, set()], not a "
+            f"bare {type(trace).__name__} ({trace!r})"
+        )
     for sigma in trace:
         if formula.is_constant:
             break

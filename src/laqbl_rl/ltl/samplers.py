@@ -4,6 +4,11 @@ LTL2Action's ``Until_a_b_c_d`` / ``Eventually_a_b_c_d`` samplers.
 A sampler is called with a :class:`random.Random` and returns a :class:`Task`: the formula and, where
 the task has one, the *uncertain disjunction* (the disjunct whose first events lie on the uncertain
 cell), which the r~ bonus and the reactivity metric need.
+
+The samplers here also report ``max_formula_size()``: the node count of the largest formula a belief over
+their tasks can hold (a task, or what progression makes of one; exact or an upper bound, as each says),
+which ``BeliefProgression`` and the training config check ``max_nodes`` against when they are built.
+Progression can make a formula *larger* than the task (until chains: :func:`max_progression_size`).
 """
 
 from __future__ import annotations
@@ -14,17 +19,21 @@ from dataclasses import dataclass
 from math import comb, perm
 
 from .formula import FALSE, Formula, conj, disj, eventually, neg, prop, until
+from .progression import progress
 from .syntax import parse
 
 __all__ = [
     "SECTION_VA_TASKS",
     "EventuallyTaskSampler",
     "FixedTaskSampler",
+    "FIG5_TASK",
     "GridTaskSampler",
     "Task",
+    "TaskSubsetSampler",
     "TaskSampler",
     "UntilTaskSampler",
     "make_sampler",
+    "max_progression_size",
     "parse_depth",
 ]
 
@@ -69,6 +78,44 @@ def parse_depth(depth) -> tuple[int, int]:
     if not 1 <= lo <= hi:
         raise ValueError(f"depth range must satisfy 1 <= lo <= hi, got {lo}-{hi}")
     return lo, hi
+
+
+def max_progression_size(formula: Formula, limit: int = 200_000) -> int:
+    """Node count of the largest formula that progression reaches from ``formula`` (itself included), step
+    after step, with at most one proposition true per step (``sigma^p = {p}`` or the empty set: the steps of
+    the belief update, paper Eq. 2). A belief over the task holds only such formulas, so this is the
+    ``max_nodes`` (N) its graphs need. It can exceed ``formula.size``: ``!a U (b & (!c U d))`` (9 nodes)
+    progressed by ``b`` is ``!c U d | !a U (b & (!c U d))`` (14). Explores every reachable formula (memoised
+    progression); raises ``ValueError`` if there are more than ``limit``.
+    """
+    steps = [frozenset()] + [frozenset((p,)) for p in sorted(formula.props)]
+    seen = {formula}
+    todo = [formula]
+    best = formula.size
+    while todo:
+        f = todo.pop()
+        for sigma in steps:
+            g = progress(f, sigma)
+            if g not in seen:
+                seen.add(g)
+                todo.append(g)
+                best = max(best, g.size)
+        if len(seen) > limit:
+            raise ValueError(f"more than {limit} formulas are reachable by progression from {formula}: "
+                             "cannot bound the size of its belief's formulas")
+    return best
+
+
+def _top_disjuncts(f: Formula) -> list[Formula]:
+    """The operands of ``f``'s outermost ``|``s (``[f]`` if it is no disjunction), left to right."""
+    out, stack = [], [f]
+    while stack:
+        g = stack.pop()
+        if g.op == "or":
+            stack.extend(reversed(g.args))
+        else:
+            out.append(g)
+    return out
 
 
 def _is_subsequence(short: Sequence[str], long: Sequence[str]) -> bool:
@@ -151,6 +198,14 @@ class GridTaskSampler:
 
         return 2 * sum(perm(n, c) * pairs(n - c) for c in depths)
 
+    def max_formula_size(self) -> int:
+        """Nodes of the largest formula a belief over these tasks holds (exact): the task with all three
+        sequences at the largest depth d, ``3 * (3d - 1) + 2`` (a sequence of depth d has 3d - 1 nodes);
+        35 for depth 2..4, 44 for 5. Progression never makes these formulas larger: a sequence ``F(p & S)``
+        progressed by ``p`` is ``S`` (``S | F(p & S)``, the second disjunct absorbed), by anything else it
+        stays, so each disjunct only shrinks (tests check this by exploring every progression)."""
+        return 9 * self.depth[1] - 1
+
 
 #: Six fixed tasks with until operators for the Section V.A experiment. The paper shows its six tasks
 #: only in a figure (Fig. 5b) whose content is not in the source we have; these follow its description
@@ -166,10 +221,20 @@ SECTION_VA_TASKS: tuple[tuple[str, str], ...] = (
 
 
 class FixedTaskSampler:
-    """Uniform choice among fixed tasks; ``tasks`` holds (formula text, uncertain disjunct text) pairs."""
+    """Uniform choice among fixed tasks.
+
+    Args:
+        tasks: ``(formula, uncertain)`` pairs, LTL text (or :class:`Formula`): the instruction, and its
+            *uncertain disjunct*: the part of the formula whose completion by the truth pays the bonus r~
+            (paper Section V.B.1) and counts as reactivity. It is ``"false"`` when the task has none, else
+            one of the formula's top-level disjuncts (the operands of its outermost ``|``) or a disjunction
+            of several of them, the whole formula included: ``("F (a & F e) | F (b & F d) | F (l & F c)",
+            "F (a & F e) | F (b & F d)")`` (:data:`FIG5_TASK`; also :data:`SECTION_VA_TASKS`). Anything
+            else raises ``ValueError``.
+    """
 
     def __init__(self, tasks: Sequence[tuple[str, str]] = SECTION_VA_TASKS):
-        self.tasks = tuple(Task(parse(f), parse(u)) for f, u in tasks)
+        self.tasks = tuple(_fixed_task(i, pair) for i, pair in enumerate(tasks))
         if not self.tasks:
             raise ValueError("FixedTaskSampler needs at least one task")
 
@@ -178,6 +243,66 @@ class FixedTaskSampler:
 
     def count(self) -> int:
         return len(set(t.formula for t in self.tasks))
+
+    def max_formula_size(self) -> int:
+        """Exact: :func:`max_progression_size` of the largest task (computed once)."""
+        return _cached_max_size(self, self.tasks)
+
+
+def _fixed_task(i: int, pair) -> Task:
+    """Task ``i`` of :class:`FixedTaskSampler` from its ``(formula, uncertain)`` pair, checked."""
+    how = ("each task is a (formula, uncertain disjunct) pair, e.g. ('F (a & F c) | F (b & F d) | F e', "
+           "'F (a & F c) | F (b & F d)'), or (formula, 'false') for a task without one")
+    if isinstance(pair, (str, Formula)) or not hasattr(pair, "__len__") or len(pair) != 2:
+        raise ValueError(f"FixedTaskSampler: task {i} is {pair!r}; {how}")
+    formula, uncertain = (x if isinstance(x, Formula) else parse(x) for x in pair)
+    if uncertain is FALSE:
+        return Task(formula, uncertain)
+    disjuncts = _top_disjuncts(formula)
+    stray = [d for d in _top_disjuncts(uncertain) if d not in disjuncts]
+    if stray:
+        raise ValueError(
+            f"FixedTaskSampler: task {i}'s uncertain disjunct {str(uncertain)!r} is not part of its formula "
+            f"{str(formula)!r} (not among its top-level disjuncts: {', '.join(repr(str(d)) for d in stray)}): give "
+            f"'false' (no uncertain disjunct), one of the formula's top-level disjuncts "
+            f"({', '.join(repr(str(d)) for d in disjuncts)}) or a disjunction of several of them"
+        )
+    return Task(formula, uncertain)
+
+
+def _cached_max_size(sampler, tasks: Sequence[Task]) -> int:
+    """:func:`max_progression_size` over the distinct formulas of ``tasks``, remembered on ``sampler``."""
+    size = sampler.__dict__.get("_max_formula_size")
+    if size is None:
+        size = max(max_progression_size(f) for f in {t.formula: None for t in tasks})
+        sampler.__dict__["_max_formula_size"] = size
+    return size
+
+
+#: The paper's Fig. 5 task (the policy maps), with its uncertain disjunction: the ladder's first rung.
+FIG5_TASK: tuple[str, str] = ("F (a & F e) | F (b & F d) | F (l & F c)", "F (a & F e) | F (b & F d)")
+
+
+class TaskSubsetSampler:
+    """``n`` tasks drawn once from ``base`` (with ``random.Random(seed)``, so the set is a function of
+    ``n`` and ``seed``), then a uniform choice among them at every episode: the middle rungs of the
+    learning ladder (README, "The ladder"), between one fixed task and the whole space."""
+
+    def __init__(self, base: TaskSampler, n: int, seed: int = 0):
+        if n < 1:
+            raise ValueError(f"a task subset needs n >= 1 tasks, got {n}")
+        draw = random.Random(seed)
+        self.tasks = tuple(base(draw) for _ in range(int(n)))
+
+    def __call__(self, rng: random.Random) -> Task:
+        return rng.choice(self.tasks)
+
+    def count(self) -> int:
+        return len(set(t.formula for t in self.tasks))
+
+    def max_formula_size(self) -> int:
+        """Exact: :func:`max_progression_size` over the ``n`` tasks (computed once)."""
+        return _cached_max_size(self, self.tasks)
 
 
 class UntilTaskSampler:
@@ -205,6 +330,28 @@ class UntilTaskSampler:
                 b += 2
             f = task if f is None else conj(task, f)
         return Task(f)
+
+    def max_formula_size(self) -> int:
+        """Nodes of the largest formula a belief over these tasks holds (exact for the largest tasks).
+
+        Progression *grows* until chains: ``!a U (b & phi)`` progressed by ``b`` is ``phi | !a U (b & phi)``,
+        and the simplifier does not merge the repeated disjuncts that later steps make, so a chain of k
+        levels (5k - 1 nodes) reaches larger formulas (k = 3: 39 nodes from 14). The chains of a task use
+        distinct propositions, so each progresses on its own: the bound is the largest size one chain
+        reaches (:func:`max_progression_size` of a chain of each level count) times the most chains, plus
+        their ``&`` nodes (``Until_1_3_1_2``: 2 * 39 + 1 = 79)."""
+        size = self.__dict__.get("_max_formula_size")
+        if size is None:
+            p = self.propositions
+            chain = 0
+            for levels in range(self.levels[0], self.levels[1] + 1):
+                f, b = until(neg(prop(p[0])), prop(p[1])), 2  # as __call__ builds one chain
+                for _ in range(1, levels):
+                    f, b = until(neg(prop(p[b])), conj(prop(p[b + 1]), f)), b + 2
+                chain = max(chain, max_progression_size(f))
+            n = self.conjunctions[1]
+            size = self.__dict__["_max_formula_size"] = n * chain + n - 1
+        return size
 
 
 class EventuallyTaskSampler:
@@ -236,15 +383,29 @@ class EventuallyTaskSampler:
             f = seq if f is None else conj(seq, f)
         return Task(f)
 
+    def max_formula_size(self) -> int:
+        """An upper bound: the largest task, every step a disjunction of two (3 nodes), ``5 * L * C - 1``
+        for ``L`` steps in each of ``C`` sequences (a sequence of L steps has 5L - 1 nodes). Progression
+        never makes these formulas larger: a sequence advances by one step (``F(s & S)`` progressed by a
+        proposition of ``s`` is ``S``; consecutive steps share none) or stays, and so does each operand of
+        the conjunction (tests check this by exploring every progression of sampled tasks)."""
+        return 5 * self.levels[1] * self.conjunctions[1] - 1
+
 
 def make_sampler(spec: str, propositions: Sequence[str] = tuple("abcdefghijkl"), depth="2-4") -> TaskSampler:
-    """Build a sampler by id: ``grid`` (paper V.B, uses ``depth``), ``section_va``, ``Until_1_3_1_2``,
-    ``Eventually_1_5_1_4`` (LTL2Action's ids: min/max levels, min/max conjunctions)."""
+    """Build a sampler by id: ``grid`` (paper V.B, uses ``depth``), ``section_va``, ``fig5`` (the one task
+    of the paper's Fig. 5), ``grid_subset_<n>`` (``n`` fixed tasks of the grid space at ``depth``),
+    ``Until_1_3_1_2``, ``Eventually_1_5_1_4`` (LTL2Action's ids: min/max levels, min/max conjunctions)."""
     name, *args = spec.split("_")
     try:
         if spec == "grid":
             others = [p for p in propositions if p not in ("a", "b")]
             return GridTaskSampler(depth=depth, others=others)
+        if spec == "fig5":
+            return FixedTaskSampler((FIG5_TASK,))
+        if spec.startswith("grid_subset_") and spec[len("grid_subset_"):].isdigit():
+            others = [p for p in propositions if p not in ("a", "b")]
+            return TaskSubsetSampler(GridTaskSampler(depth=depth, others=others), int(spec[len("grid_subset_"):]))
         if spec == "section_va":
             return FixedTaskSampler()
         if name in ("Until", "UntilTasks") and len(args) == 4:
@@ -254,5 +415,6 @@ def make_sampler(spec: str, propositions: Sequence[str] = tuple("abcdefghijkl"),
     except ValueError as e:
         raise ValueError(f"cannot build task sampler {spec!r}: {e}") from None
     raise ValueError(
-        f"unknown task sampler {spec!r}; known: 'grid', 'section_va', 'Until_a_b_c_d', 'Eventually_a_b_c_d'"
+        f"unknown task sampler {spec!r}; known: 'grid', 'section_va', 'fig5', 'grid_subset_<n>', "
+        "'Until_a_b_c_d', 'Eventually_a_b_c_d'"
     )

@@ -67,84 +67,82 @@ def _tokenize(text: str) -> list[tuple[str, str, int]]:
     return toks
 
 
-class _Parser:
-    def __init__(self, text: str):
-        self.text = text
-        self.toks = _tokenize(text)
-        self.i = 0
+class _Paren:
+    """Marker on the parser's stack for an open parenthesis."""
 
-    def peek(self):
-        return self.toks[self.i]
 
-    def take(self):
-        t = self.toks[self.i]
-        self.i += 1
-        return t
+_OPEN = _Paren()
+_OPERAND = "a proposition, 'true', 'false', '(' or a unary operator (! X F G)"
+# binary operator token -> (precedence, constructor); U is right-associative, & and | left-associative
+_BINARY = {("punct", "|"): (1, disj), ("punct", "&"): (2, conj), ("kw", "U"): (3, until)}
+_UNTIL_PREC = 3
+_CONSTANTS = {"true": TRUE, "True": TRUE, "false": FALSE, "False": FALSE}
 
-    def fail(self, expected: str):
-        kind, value, pos = self.peek()
-        found = "end of input" if kind == "end" else repr(value)
-        raise LTLSyntaxError(self.text, pos, expected, found)
 
-    def parse(self) -> Formula:
-        if self.peek()[0] == "end":
-            self.fail("a formula")
-        f = self.or_()
-        if self.peek()[0] != "end":
-            self.fail("'&', '|', 'U' or end of input")
-        return f
+def _fail(text: str, tok: tuple[str, str, int], expected: str):
+    kind, value, pos = tok
+    found = "end of input" if kind == "end" else repr(value)
+    raise LTLSyntaxError(text, pos, expected, found)
 
-    def or_(self) -> Formula:
-        f = self.and_()
-        while self.peek()[1] == "|" and self.peek()[0] == "punct":
-            self.take()
-            f = disj(f, self.and_())
-        return f
 
-    def and_(self) -> Formula:
-        f = self.until()
-        while self.peek()[1] == "&" and self.peek()[0] == "punct":
-            self.take()
-            f = conj(f, self.until())
-        return f
-
-    def until(self) -> Formula:
-        f = self.unary()
-        if self.peek() [:2] == ("kw", "U"):
-            self.take()
-            f = until(f, self.until())
-        return f
-
-    def unary(self) -> Formula:
-        kind, value, _ = self.peek()
-        if (kind == "punct" and value == "!") or (kind == "kw" and value in _UNARY):
-            self.take()
-            return _UNARY[value](self.unary())
-        return self.atom()
-
-    def atom(self) -> Formula:
-        kind, value, _ = self.peek()
+def _parse(text: str, toks: list[tuple[str, str, int]]) -> Formula:
+    """Shift-reduce parse of the grammar in the module docstring with an explicit stack (no recursion, so
+    any nesting depth and any number of operands parse). Stack entries: a unary constructor (pending
+    ``! X F G``), :data:`_OPEN` (a pending ``(``), or ``(precedence, constructor, left operand)``."""
+    if toks[0][0] == "end":
+        _fail(text, toks[0], "a formula")
+    stack: list = []
+    i = 0
+    while True:
+        # -- an operand: unary operators and '(' are pushed, then an atom
+        tok = toks[i]
+        kind, value = tok[0], tok[1]
+        while (kind == "punct" and value in "!(") or (kind == "kw" and value in _UNARY):
+            stack.append(_OPEN if value == "(" else _UNARY[value])
+            i += 1
+            tok = toks[i]
+            kind, value = tok[0], tok[1]
         if kind == "name":
-            self.take()
-            return prop(value)
-        if kind == "kw" and value in ("true", "false", "True", "False"):
-            self.take()
-            return TRUE if value in ("true", "True") else FALSE
-        if kind == "punct" and value == "(":
-            self.take()
-            f = self.or_()
-            if self.peek()[:2] != ("punct", ")"):
-                self.fail("')'")
-            self.take()
+            f = prop(value)
+        elif kind == "kw" and value in _CONSTANTS:
+            f = _CONSTANTS[value]
+        else:
+            _fail(text, tok, _OPERAND)
+        i += 1
+        # -- after an operand: apply pending unary operators, reduce, then shift a binary operator, close a
+        #    parenthesis (and go on after the parenthesised operand) or end
+        while True:
+            while stack and callable(stack[-1]):
+                f = stack.pop()(f)
+            tok = toks[i]
+            binary = _BINARY.get(tok[:2])
+            prec = binary[0] if binary is not None else 0
+            while stack and stack[-1].__class__ is tuple:
+                top_prec = stack[-1][0]
+                if top_prec < prec or (top_prec == prec == _UNTIL_PREC):
+                    break
+                _, build, left = stack.pop()
+                f = build(left, f)
+            if binary is not None:
+                stack.append((prec, binary[1], f))
+                i += 1
+                break
+            if stack:  # an open parenthesis is on top
+                if tok[:2] != ("punct", ")"):
+                    _fail(text, tok, "')'")
+                stack.pop()
+                i += 1
+                continue
+            if tok[0] != "end":
+                _fail(text, tok, "'&', '|', 'U' or end of input")
             return f
-        self.fail("a proposition, 'true', 'false', '(' or a unary operator (! X F G)")
 
 
 def parse(text: str) -> Formula:
     """Parse infix LTL text (module docstring has the grammar). Raises :class:`LTLSyntaxError`."""
     if not isinstance(text, str):
         raise TypeError(f"parse() takes a string, got {type(text).__name__}")
-    return _Parser(text).parse()
+    return _parse(text, _tokenize(text))
 
 
 # Precedence levels used by the printer (higher binds tighter).
@@ -157,23 +155,109 @@ def _prec(f: Formula) -> int:
     return _PREC.get(f.op, _ATOM)
 
 
-def _wrap(f: Formula, min_prec: int) -> str:
-    s = str(f)  # cached per formula
-    return s if _prec(f) >= min_prec else f"({s})"
+#: subformulas of up to this many nodes keep their printed text (``Formula._text``) when a larger formula is
+#: printed; larger ones are printed again when asked for (so a wide formula's text is not stored once per
+#: prefix: memory stays linear in its size).
+_CACHE_NODES = 256
+
+
+def _known(g: Formula) -> str | None:
+    """``g``'s text if it is already known (a leaf, or printed before), else ``None``."""
+    t = g._text
+    if t is None:
+        op = g.op
+        if op == "prop":
+            return g.name
+        if op == "true" or op == "false":
+            return op
+    return t
 
 
 def to_text(f: Formula) -> str:
-    """Write ``f`` with the fewest parentheses that :func:`parse` reads back to the same formula."""
+    """Write ``f`` with the fewest parentheses that :func:`parse` reads back to the same formula.
+
+    The operand of a unary operator is parenthesised unless it is unary or atomic; the left operand of
+    ``U`` unless it is unary or atomic, its right operand if it binds looser than ``U``; the left operand
+    of ``&``/``|`` if it binds looser, the right operand unless it binds tighter. Any depth and width
+    print (explicit stack, no recursion)."""
     op = f.op
     if op == "true" or op == "false":
         return op
     if op == "prop":
         return f.name
+    # fast path: the operands' texts are known (a new formula built on printed ones, e.g. by progression)
     p = _PREC[op]
-    if len(f.args) == 1:
-        inner = _wrap(f.args[0], p)
-        return f"!{inner}" if op == "not" else f"{_SYMBOL[op]} {inner}"
-    left, right = f.args
-    if op == "until":  # right-associative
-        return f"{_wrap(left, p + 1)} U {_wrap(right, p)}"
-    return f"{_wrap(left, p)} {_SYMBOL[op]} {_wrap(right, p + 1)}"
+    args = f.args
+    if len(args) == 1:
+        inner = _known(args[0])
+        if inner is not None:
+            if _prec(args[0]) < p:
+                inner = f"({inner})"
+            return f"!{inner}" if op == "not" else f"{_SYMBOL[op]} {inner}"
+    else:
+        left, right = args
+        lt = _known(left)
+        rt = _known(right)
+        if lt is not None and rt is not None:
+            if op == "until":  # right-associative
+                lp, rp = p + 1, p
+            else:
+                lp, rp = p, p + 1
+            if _prec(left) < lp:
+                lt = f"({lt})"
+            if _prec(right) < rp:
+                rt = f"({rt})"
+            return f"{lt} {_SYMBOL[op]} {rt}"
+    return _render(f)
+
+
+def _push_operand(stack: list, g: Formula, min_prec: int) -> None:
+    if _prec(g) >= min_prec:
+        stack.append(g)
+    else:
+        stack.append(")")
+        stack.append(g)
+        stack.append("(")
+
+
+def _render(f: Formula) -> str:
+    """:func:`to_text` with an explicit stack. Work items: a formula to write, a string to emit, or
+    ``(start, g)``: ``g``'s text is ``out[start:]``, joined and remembered (small ``g`` only)."""
+    out: list[str] = []
+    stack: list = [f]
+    setattr_ = object.__setattr__
+    while stack:
+        item = stack.pop()
+        cls = item.__class__
+        if cls is str:
+            out.append(item)
+            continue
+        if cls is tuple:
+            start, g = item
+            t = "".join(out[start:])
+            del out[start:]
+            out.append(t)
+            setattr_(g, "_text", t)
+            continue
+        g = item
+        t = _known(g)
+        if t is not None:
+            out.append(t)
+            continue
+        if g.size <= _CACHE_NODES:
+            stack.append((len(out), g))
+        op = g.op
+        p = _PREC[op]
+        args = g.args
+        if len(args) == 1:
+            out.append("!" if op == "not" else _SYMBOL[op] + " ")
+            _push_operand(stack, args[0], p)
+        elif op == "until":  # right-associative
+            _push_operand(stack, args[1], p)
+            stack.append(" U ")
+            _push_operand(stack, args[0], p + 1)
+        else:
+            _push_operand(stack, args[1], p + 1)
+            stack.append(f" {_SYMBOL[op]} ")
+            _push_operand(stack, args[0], p)
+    return "".join(out)

@@ -15,10 +15,13 @@ from .actor_critic import (
     BELIEF_KEYS,
     LAQBLPolicies,
     StateBeliefEncoder,
+    collection_actor,
+    features_key,
     ltl2action_init_,
     make_actor_critic,
     make_laqbl_policies,
     make_state_encoder,
+    value_operator,
 )
 from .belief_embedding import BeliefLTLEmbedding, unique_graphs
 from .encoders import GridCNN, ImageCNN, RGCNRootEncoder
@@ -31,9 +34,12 @@ __all__ = [
     "LAQBLPolicies",
     "RGCNRootEncoder",
     "StateBeliefEncoder",
+    "collection_actor",
+    "features_key",
     "ltl2action_init_",
     "make_actor_critic",
     "make_laqbl_policies",
     "make_state_encoder",
     "unique_graphs",
+    "value_operator",
 ]

@@ -2,34 +2,37 @@
 
 One policy = ``pi(a | s, e_b)`` (Sec. IV.B): a trunk ``concat(CNN(s), E_belief(Psi, b))``, an actor
 MLP 64-64-64 ReLU -> logits and a critic MLP 64-64 tanh -> 1. As in LTL2Action's ``ACModel``, the
-actor and critic of ONE policy share the trunk (the same module instance, so the same parameters).
+actor and critic of ONE policy share the trunk: TorchRL's ``ActorValueOperator``, whose trunk writes
+``<key>_features`` and whose two heads read them (a PPO step runs the trunk once per minibatch, then
+the loss on the heads).
 LAQBL has two such policies with their own embeddings ``E^a_belief`` and ``E^q_belief`` (Sec. V.A:
 "different functions ... of the same architecture for each policy"): :func:`make_laqbl_policies`
 builds them with no parameter in common.
 
 Keys (:mod:`laqbl_rl.keys`): every module reads ``observation`` and the five ``belief_*`` entries.
 A policy on action key ``k`` writes ``k_logits``, ``k`` (int64) and ``k_log_prob``; its critic
-writes ``k_value`` (``[*, 1]``).
+writes ``k_value`` (``[*, 1]``); its trunk ``k_features`` (only inside a training step).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torch.distributions import Categorical
-from torchrl.modules import ProbabilisticActor, ValueOperator
+from torchrl.modules import ActorValueOperator, ProbabilisticActor, ValueOperator
 
 from .. import keys
+from ..methods import MethodSpec, method_spec
 from .belief_embedding import BeliefLTLEmbedding
 from .encoders import GridCNN, ImageCNN
 
 __all__ = [
-    "BELIEF_KEYS", "LAQBLPolicies", "StateBeliefEncoder", "ltl2action_init_", "make_actor_critic",
-    "make_laqbl_policies", "make_state_encoder",
+    "BELIEF_KEYS", "LAQBLPolicies", "StateBeliefEncoder", "collection_actor", "features_key", "ltl2action_init_",
+    "make_actor_critic", "make_laqbl_policies", "make_state_encoder", "value_operator",
 ]  # fmt: skip
 
 #: the belief entries the models read, in :meth:`BeliefLTLEmbedding.forward`'s argument order.
@@ -59,13 +62,9 @@ class StateBeliefEncoder(nn.Module):
     """The trunk of one policy: ``concat(state_encoder(s), E_belief(Psi, b))``, ``[*L, out_features]``.
 
     Forward arguments: the observation, then the five belief tensors (order of :data:`BELIEF_KEYS`).
-
-    The actor and the critic of one policy share this trunk, and a PPO loss calls both on the same
-    minibatch: the trunk remembers its last call, and a second call on the very same input tensors
-    (same objects, unmodified) with unchanged parameters and the same grad mode returns the same output
-    (the graph is shared, so gradients from both heads flow into it once). The cache holds the inputs,
-    so their ids cannot be reused while it lives, and a backward pass through the output clears it
-    (after a backward the graph is freed and must not be handed out again).
+    A plain module (no cache): :func:`make_actor_critic` wraps it in a ``TensorDictModule`` that writes
+    the features to ``<action key>_features``, which the actor and critic heads read (TorchRL's
+    ``ActorValueOperator``), so a PPO step computes it once per minibatch explicitly.
     """
 
     def __init__(self, state_encoder: nn.Module, belief_embedding: BeliefLTLEmbedding):
@@ -73,38 +72,10 @@ class StateBeliefEncoder(nn.Module):
         self.state_encoder = state_encoder
         self.belief_embedding = belief_embedding
         self.out_features = int(state_encoder.out_features) + belief_embedding.out_features
-        self._last: tuple | None = None
-
-    def _key(self, inputs) -> tuple:
-        return (torch.is_grad_enabled(), self.training, tuple((id(x), x._version) for x in inputs),
-                tuple(p._version for p in self.parameters()))
 
     def forward(self, observation, tokens, parents, edge_types, weights, mask) -> torch.Tensor:
-        inputs = (observation, tokens, parents, edge_types, weights, mask)
-        key = self._key(inputs)
-        if self._last is not None and self._last[0] == key:
-            return self._last[2]
         e_b = self.belief_embedding(tokens, parents, edge_types, weights, mask)
-        out = torch.cat([self.state_encoder(observation), e_b], dim=-1)
-        self._last = (key, inputs, out)
-        if out.requires_grad:
-            out.register_hook(self._forget)
-        return out
-
-    def _forget(self, grad):
-        self._last = None
-
-
-class _Head(nn.Module):
-    """``head(trunk(*inputs))``; the trunk instance may be shared by several heads."""
-
-    def __init__(self, trunk: nn.Module, head: nn.Module):
-        super().__init__()
-        self.trunk = trunk
-        self.head = head
-
-    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
-        return self.head(self.trunk(*inputs))
+        return torch.cat([self.state_encoder(observation), e_b], dim=-1)
 
 
 def _mlp(in_features: int, hidden: Sequence[int], out_features: int, activation: type[nn.Module]):
@@ -124,6 +95,11 @@ def make_state_encoder(state: str) -> nn.Module:
     raise ValueError(f"unknown state kind {state!r}: expected 'grid' or 'pipe'")
 
 
+def features_key(action_key: str) -> str:
+    """Where the trunk of the policy on ``action_key`` writes its features (``"action_features"``)."""
+    return f"{action_key}_features"
+
+
 def make_actor_critic(
     state_encoder_factory: Callable[[], nn.Module],
     vocab_size: int,
@@ -138,8 +114,15 @@ def make_actor_critic(
     critic_hidden: Sequence[int] = (64, 64),
     ltl2action_init: bool = True,
     spec=None,
-) -> tuple[ProbabilisticActor, ValueOperator]:
-    """One policy ``pi(a | s, e_b)`` and its value function, sharing one fresh trunk.
+) -> ActorValueOperator:
+    """One policy ``pi(a | s, e_b)`` and its value function on one trunk, as TorchRL's
+    ``ActorValueOperator(trunk, actor head, critic head)``.
+
+    * ``.module[0]`` (the trunk): observation + belief keys -> ``f"{action_key}_features"``;
+    * ``.get_policy_head()``: a ``ProbabilisticActor`` (``Categorical`` over ``f"{action_key}_logits"``,
+      writes ``action_key`` and ``f"{action_key}_log_prob"``) reading the features;
+    * ``.get_value_head()``: a ``ValueOperator`` writing ``f"{action_key}_value"`` from the features;
+    * ``.get_policy_operator()`` / ``.get_value_operator()``: trunk then head.
 
     Args:
         state_encoder_factory: builds the state CNN (a module with ``out_features``), called once.
@@ -148,31 +131,40 @@ def make_actor_critic(
         action_key: where the action goes (``"action"`` / ``"query"``).
         ltl2action_init: re-initialise every Linear/Embedding with :func:`ltl2action_init_`.
         spec: optional action spec for the ``ProbabilisticActor``.
-
-    Returns:
-        ``(actor, critic)``: a ``ProbabilisticActor`` (``Categorical`` over ``f"{action_key}_logits"``,
-        writes ``action_key`` and ``f"{action_key}_log_prob"``) and a ``ValueOperator`` writing
-        ``f"{action_key}_value"``.
     """
     embedding = BeliefLTLEmbedding(vocab_size, hidden=gnn_hidden, out=embedding_dim, layers=gnn_layers)
-    trunk = StateBeliefEncoder(state_encoder_factory(), embedding)
-    actor_net = _Head(trunk, _mlp(trunk.out_features, actor_hidden, n_actions, nn.ReLU))
-    critic_net = _Head(trunk, _mlp(trunk.out_features, critic_hidden, 1, nn.Tanh))
+    trunk_net = StateBeliefEncoder(state_encoder_factory(), embedding)
+    actor_net = _mlp(trunk_net.out_features, actor_hidden, n_actions, nn.ReLU)
+    critic_net = _mlp(trunk_net.out_features, critic_hidden, 1, nn.Tanh)
     if ltl2action_init:
-        ltl2action_init_(actor_net)
-        ltl2action_init_(critic_net.head)  # the trunk was initialised once above
-    in_keys = [observation_key, *BELIEF_KEYS]
+        for m in (trunk_net, actor_net, critic_net):
+            ltl2action_init_(m)
+    feats = features_key(action_key)
     logits_key = f"{action_key}_logits"
-    actor = ProbabilisticActor(
-        TensorDictModule(actor_net, in_keys=in_keys, out_keys=[logits_key]),
+    trunk = TensorDictModule(trunk_net, in_keys=[observation_key, *BELIEF_KEYS], out_keys=[feats])
+    actor_head = ProbabilisticActor(
+        TensorDictModule(actor_net, in_keys=[feats], out_keys=[logits_key]),
         in_keys={"logits": logits_key},
         out_keys=[action_key],
         distribution_class=Categorical,
         return_log_prob=True,
         spec=spec,
     )
-    critic = ValueOperator(critic_net, in_keys=in_keys, out_keys=[f"{action_key}_value"])
-    return actor, critic
+    critic_head = ValueOperator(critic_net, in_keys=[feats], out_keys=[f"{action_key}_value"])
+    return ActorValueOperator(trunk, actor_head, critic_head)
+
+
+def collection_actor(policy: ActorValueOperator) -> TensorDictSequential:
+    """Trunk then actor head, writing only the action, its log-prob and logits (not the features, which
+    a collector would otherwise store at every step)."""
+    head = policy.get_policy_head()
+    return TensorDictSequential(policy.module[0], head, selected_out_keys=list(head.out_keys))
+
+
+def value_operator(policy: ActorValueOperator) -> TensorDictSequential:
+    """Trunk then critic head, writing only ``<key>_value``."""
+    head = policy.get_value_head()
+    return TensorDictSequential(policy.module[0], head, selected_out_keys=list(head.out_keys))
 
 
 @dataclass
@@ -180,21 +172,47 @@ class LAQBLPolicies:
     """What :func:`make_laqbl_policies` builds.
 
     Attributes:
-        action_actor, action_critic: ``pi^a`` on ``"action"`` and its value ``"action_value"``.
-        query_actor, query_critic: ``pi^q`` on ``"query"`` / ``"query_value"``; ``None`` for the
-            query-as-action baseline.
-        policy: what a collector runs: writes every action key (and log-prob) at every step.
+        action, query: the ``ActorValueOperator`` of ``pi^a`` (on ``"action"``) and of ``pi^q`` (on
+            ``"query"``; ``None`` for a method without a query policy: the regular-query and query-as-action
+            baselines), each trunk + actor head + critic head.
+        action_actor, action_critic, query_actor, query_critic: trunk + head of each (what a collector
+            or an evaluation runs: :func:`collection_actor`, :func:`value_operator`).
+        policy: writes every action key (and log-prob) at every step (both actors in sequence).
     """
 
-    action_actor: ProbabilisticActor
-    action_critic: ValueOperator
-    query_actor: ProbabilisticActor | None
-    query_critic: ValueOperator | None
-    policy: TensorDictModule
+    action: ActorValueOperator
+    query: ActorValueOperator | None
+    action_actor: TensorDictSequential = field(init=False)
+    action_critic: TensorDictSequential = field(init=False)
+    query_actor: TensorDictSequential | None = field(init=False)
+    query_critic: TensorDictSequential | None = field(init=False)
+    policy: TensorDictModule = field(init=False)
+
+    def __post_init__(self):
+        self.action_actor, self.action_critic = collection_actor(self.action), value_operator(self.action)
+        if self.query is None:
+            self.query_actor = self.query_critic = None
+            self.policy = self.action_actor
+        else:
+            self.query_actor, self.query_critic = collection_actor(self.query), value_operator(self.query)
+            self.policy = TensorDictSequential(self.action_actor, self.query_actor)
 
     @property
     def action_keys(self) -> list[str]:
-        return [keys.ACTION] if self.query_actor is None else [keys.ACTION, keys.QUERY]
+        return [keys.ACTION] if self.query is None else [keys.ACTION, keys.QUERY]
+
+    @property
+    def operators(self) -> dict[str, ActorValueOperator]:
+        """``{action key: ActorValueOperator}`` of the policies built."""
+        return {k: op for k, op in ((keys.ACTION, self.action), (keys.QUERY, self.query)) if op is not None}
+
+    @property
+    def actors(self) -> dict[str, TensorDictSequential]:
+        """``{action key: trunk + actor head}`` of the policies built (what a collector runs)."""
+        out = {keys.ACTION: self.action_actor}
+        if self.query_actor is not None:
+            out[keys.QUERY] = self.query_actor
+        return out
 
 
 def make_laqbl_policies(
@@ -202,25 +220,23 @@ def make_laqbl_policies(
     n_moves: int = 4,
     state: str | Callable[[], nn.Module] = "grid",
     *,
-    query_as_action: bool = False,
+    method: str | MethodSpec = "ours",
     **kwargs,
 ) -> LAQBLPolicies:
-    """Build LAQBL's action and query policies (independent trunks ``E^a``, ``E^q`` and CNNs).
+    """Build the policies that ``method`` trains (:meth:`~laqbl_rl.methods.MethodSpec.actors`), each with
+    its own trunk (belief embedding ``E^a`` / ``E^q`` and CNN), in the spec's order.
 
-    * default: ``pi^a`` with ``n_moves`` actions on ``"action"``, ``pi^q`` with 2 on ``"query"``
-      (1 = query the detector); ``policy`` is ``TensorDictSequential(pi^a, pi^q)`` writing
-      ``action, action_log_prob, query, query_log_prob`` every step (the environment's ``phase``
-      decides which one acts; a TorchRL collector needs both keys at every step).
-    * ``query_as_action=True``: the baseline with one actor over ``n_moves + 1`` actions on
-      ``"action"`` (the last one = query); ``policy`` is that actor.
+    * ``ours`` / ``ltl2action``: ``pi^a`` with ``n_moves`` actions on ``"action"``, ``pi^q`` with 2 on
+      ``"query"`` (1 = query the detector); ``policy`` writes ``action, action_log_prob, query,
+      query_log_prob`` every step (the environment's ``phase`` decides which one acts; a TorchRL
+      collector needs both keys at every step).
+    * ``regular_query``: ``pi^a`` alone (every query step queries); ``policy`` is that actor.
+    * ``query_action``: one actor over ``n_moves + 1`` actions on ``"action"`` (the last one = query).
 
     ``state``: ``'grid'``, ``'pipe'`` or a factory of a state encoder. ``kwargs`` go to
     :func:`make_actor_critic`.
     """
     factory = state if callable(state) else (lambda: make_state_encoder(state))
-    if query_as_action:
-        actor, critic = make_actor_critic(factory, vocab_size, n_moves + 1, keys.ACTION, **kwargs)
-        return LAQBLPolicies(actor, critic, None, None, actor)
-    actor_a, critic_a = make_actor_critic(factory, vocab_size, n_moves, keys.ACTION, **kwargs)
-    actor_q, critic_q = make_actor_critic(factory, vocab_size, 2, keys.QUERY, **kwargs)
-    return LAQBLPolicies(actor_a, critic_a, actor_q, critic_q, TensorDictSequential(actor_a, actor_q))
+    nets = {key: make_actor_critic(factory, vocab_size, n, key, **kwargs)
+            for key, (_phase, n) in method_spec(method).actors(n_moves).items()}
+    return LAQBLPolicies(nets[keys.ACTION], nets.get(keys.QUERY))

@@ -17,7 +17,7 @@ import torch
 from torch import nn
 from torch_geometric.nn import RGCNConv
 
-from ..graphs import NUM_EDGE_TYPES, PyGBatch
+from ..graphs import EDGE_SELF, NUM_EDGE_TYPES, PyGBatch
 
 __all__ = ["GridCNN", "ImageCNN", "RGCNRootEncoder"]
 
@@ -36,9 +36,10 @@ class RGCNRootEncoder(nn.Module):
     receives at most one message per relation, so PyG's default ``"mean"`` would give the same.
 
     **Implementation** (``impl``): ``"fused"`` (default) computes exactly what the ``RGCNConv`` computes,
-    from the same parameters (``conv.weight`` [R, in, out], ``conv.root``, ``conv.bias``), with one
-    matmul, one gather and one ``index_add`` per round, and the ``h0`` half of the input projection
-    computed once for all rounds; ``"pyg"`` calls the ``RGCNConv``. Why not always the latter: on
+    from the same parameters (``conv.weight`` [R, in, out], ``conv.root``, ``conv.bias``): per round one
+    matmul for the self loop and root weight together, and per relation one matmul on the children of
+    that relation only and one ``index_add`` into their parents; the ``h0`` halves are computed once for
+    all rounds (:meth:`_fused`). ``"pyg"`` calls the ``RGCNConv``. Why not always the latter: on
     this project's small trees ``RGCNConv`` runs one ``propagate`` per relation and round (32 per
     forward), and that Python overhead made it about 2x slower on a PPO minibatch (13 ms vs 6.9 ms
     forward+backward for 30 graphs, benchmarks/bench_models.py); tests check the two agree.
@@ -71,18 +72,42 @@ class RGCNRootEncoder(nn.Module):
             for _ in range(self.layers):
                 h = torch.tanh(self.conv(torch.cat([h, h0], dim=-1), graphs.edge_index, graphs.edge_type))
             return h[graphs.root_index]
-        hid, rel = self.out_features, NUM_EDGE_TYPES
-        # [in, (R + 1) * out]: the R relation weights and the root weight side by side
-        w = torch.cat([self.conv.weight.permute(1, 0, 2).reshape(2 * hid, rel * hid), self.conv.root], dim=1)
-        w_h, w_h0 = w[:hid], w[hid:]
-        const = h0 @ w_h0  # the h0 half of every round's projection
+        return self._fused(graphs, h0)
+
+    def _fused(self, graphs: PyGBatch, h0: torch.Tensor) -> torch.Tensor:
+        """What ``RGCNConv`` computes on a syntax tree, in fewer operations (class docstring).
+
+        Every node has exactly one self loop (relation ``EDGE_SELF``) and, unless it is a root, one edge
+        to its parent (relation 1..3), so one round is::
+
+            h' = tanh( h W_self + h W_root + b + sum_{c child of v, type t} h_c W_t )   (input [h, h0])
+
+        The self-loop and root weights are folded into one matrix, the h0 halves of all products are
+        computed once for all rounds, and the child messages are computed per relation on the children
+        of that relation only (not for every node and every relation).
+        """
+        hid = self.out_features
+        w, root_w, bias = self.conv.weight, self.conv.root, self.conv.bias  # [R, 2h, h], [2h, h], [h]
+        own_w = w[EDGE_SELF] + root_w  # the self loop and the root weight act on the same input
+        h = h0
+        const = torch.addmm(bias, h0, own_w[hid:])  # [M, h]: the h0 half + bias, fixed over rounds
         src, dst = graphs.edge_index
-        gather = src * (rel + 1) + graphs.edge_type  # row of [M * (R + 1), out] holding each message
+        m = h0.shape[0]
+        child_edges = slice(m, None)  # the first M edges are the self loops (to_pyg_batch's order)
+        c_src, c_dst, c_type = src[child_edges], dst[child_edges], graphs.edge_type[child_edges]
+        groups = []
+        for r in range(NUM_EDGE_TYPES):
+            if r == EDGE_SELF:
+                continue
+            sel = (c_type == r).nonzero().squeeze(-1)
+            if sel.numel():
+                s_r, d_r = c_src.index_select(0, sel), c_dst.index_select(0, sel)
+                groups.append((s_r, d_r, w[r, :hid], h0.index_select(0, s_r) @ w[r, hid:]))
         for _ in range(self.layers):
-            proj = (h @ w_h + const).view(-1, rel + 1, hid)
-            root = proj[:, rel] + self.conv.bias
-            msgs = proj.reshape(-1, hid).index_select(0, gather)  # backward: index_add (fast on CPU)
-            h = torch.tanh(root.index_add(0, dst, msgs))
+            out = torch.addmm(const, h, own_w[:hid])
+            for s_r, d_r, w_r, c_r in groups:
+                out = out.index_add(0, d_r, torch.addmm(c_r, h.index_select(0, s_r), w_r))
+            h = torch.tanh(out)
         return h.index_select(0, graphs.root_index)
 
 

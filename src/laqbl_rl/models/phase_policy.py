@@ -19,7 +19,9 @@ __all__ = ["PhaseGatedPolicy"]
 
 
 class PhaseGatedPolicy(TensorDictModuleBase):
-    """Args: ``actors``: ``{phase: ProbabilisticActor}`` (grid: ``{0: pi^a, 1: pi^q}``)."""
+    """Args: ``actors``: ``{phase: ProbabilisticActor}`` (``{MOVE_PHASE: pi^a, QUERY_PHASE: pi^q}``,
+    :mod:`laqbl_rl.methods`); ``n_actions``: ``{phase: number of actions}`` (the logits' size written in
+    the rows of the other phases)."""
 
     def __init__(self, actors: dict[int, torch.nn.Module], n_actions: dict[int, int]):
         super().__init__()

@@ -24,13 +24,14 @@ from __future__ import annotations
 import torch
 
 from .. import keys
+from ..envs.cells import DOWN, LEFT, RIGHT, UP
 from ..ltl import Formula
+from ..methods import MOVE_PHASE, QUERY_PHASE
 from ..transforms import BeliefProgression
 
 __all__ = ["SCRIPTED_POLICIES", "ScriptedPolicy", "sequences"]
 
 SCRIPTED_POLICIES = ("through", "avoid", "reactive")
-UP, RIGHT, DOWN, LEFT = 0, 1, 2, 3
 
 
 def _disjuncts(f: Formula) -> list[Formula]:
@@ -120,7 +121,7 @@ class ScriptedPolicy:
 
     def __call__(self, td):
         b = td.batch_size[0]
-        phase = td.get(keys.PHASE, torch.zeros(b, dtype=torch.long)).tolist()
+        phase = td.get(keys.PHASE, torch.full((b,), MOVE_PHASE, dtype=torch.long)).tolist()
         pos = self.base.agent_pos
         action = [0] * b
         query = [0] * b
@@ -128,7 +129,7 @@ class ScriptedPolicy:
             target = self._target(i)
             cells = self._cells(i, target)
             here = bool((cells == pos[i]).all(-1).any())
-            if phase[i] == 1:
+            if phase[i] == QUERY_PHASE:
                 query[i] = int(here)
             else:
                 action[i] = self._move(pos[i], cells) if not here else 0

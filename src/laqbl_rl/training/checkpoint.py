@@ -1,20 +1,38 @@
 """Atomic checkpoints and resumption (README, "Training").
 
-A checkpoint holds the models, the optimizers, the transforms' state, the RNG states, the frame and
-update counters and the config. It is written to a temporary file in the same folder and moved over
-the old one with ``os.replace``, so a run killed while saving keeps its previous checkpoint intact.
+A checkpoint is data, not code: a dict of tensors, numbers, strings, lists, tuples and dicts, read with
+``torch.load(weights_only=True)``, so a crafted file cannot run code when loaded. It holds
+``format`` (:data:`FORMAT`), ``models`` (the state dict of the run's ``AgentModels``: actors and
+critics), ``optimizers`` (each actor's Adam state dict, by action key), ``rng`` (the global torch and
+Python ``random`` states), ``frames``, ``updates`` and ``config`` (the run's config as a dict).
+
+It does *not* hold the env: not the transforms' state (beliefs, LTL progression, detector draws), not
+the episodes in progress, not the collector. A resumed run re-creates the env stack from the config:
+on the same map (``map_seed`` = the run's seed) with fresh episodes from a seed derived from the update
+count (``seed + 1_000_003 * updates``), so a resumed run continues the training but is not
+step-for-step the run that was not interrupted.
+
+It is written to a temporary file (``checkpoint.pt.<random>.tmp``) in the same folder and moved over
+the old one with ``os.replace``, so a run killed while saving keeps its previous checkpoint intact; a
+temp file left by a kill is removed when the next training starts in that folder
+(:mod:`laqbl_rl.training.run_dir`).
 """
 
 from __future__ import annotations
 
 import os
+import pickle
 import random
 import tempfile
+from dataclasses import fields
 from pathlib import Path
 
 import torch
 
+from .config import EnvConfig
+
 __all__ = [
+    "EVAL_SETTINGS",
     "CheckpointError",
     "load_checkpoint",
     "load_policy_for_eval",
@@ -65,22 +83,67 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     if not path.is_file():
         raise CheckpointError(f"no checkpoint at {path}: train first, or pass the path of an existing one")
     try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # torch raises many kinds for a truncated or foreign file
+        # weights_only: tensors and plain containers only; a pickled object (code) is refused, not run
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        if "Unsupported global" not in str(e):
+            raise CheckpointError(_unreadable(path, e)) from None
+        what = _reason(e).split(" was not an allowed global")[0].replace("Unsupported global: GLOBAL ", "")
         raise CheckpointError(
-            f"checkpoint {path} is unreadable ({type(e).__name__}: {e}); it is corrupt or not a torch file: "
-            "delete it to start over, or point to another checkpoint"
+            f"{path} is not a laqbl_rl checkpoint: it refers to the Python object {what!r}, which a laqbl_rl "
+            "checkpoint (plain data) never does; loading stopped there, so no code in it ran. Point to a "
+            "checkpoint written by laqbl_rl's training"
         ) from None
+    except Exception as e:  # torch raises many kinds for a truncated or foreign file
+        raise CheckpointError(_unreadable(path, e)) from None
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a laqbl_rl checkpoint (expected format {FORMAT!r})")
     return state
 
 
-def load_policy_for_eval(path, env_name: str, num_envs: int, seed: int, method: str | None = None, **options):
+def _reason(e: Exception) -> str:
+    """The gist of a torch.load error (its weights-only message is long, and advises weights_only=False)."""
+    text = str(e)
+    if "WeightsUnpickler error:" in text:
+        text = text.split("WeightsUnpickler error:", 1)[1].split("Check the documentation", 1)[0]
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return lines[0] if lines else ""
+
+
+def _unreadable(path: Path, e: Exception) -> str:
+    msg = _reason(e)
+    return (f"checkpoint {path} is unreadable ({type(e).__name__}: {msg}); it is corrupt or not a torch file: "
+            "delete it to start over, or point to another checkpoint")
+
+
+#: the env settings an evaluation reports (the env group but its name, batch size and pipe rendering);
+#: each defaults to the checkpoint's training config
+EVAL_SETTINGS = tuple(f.name for f in fields(EnvConfig) if f.name not in ("name", "num_envs", "render", "num_workers"))
+
+
+def load_models(models, state: dict, path) -> None:
+    """``models.load_state_dict(state["models"])`` with a clear error when the layouts differ (a
+    checkpoint of an older model layout, e.g. from before the explicit actor-critic trunk)."""
+    try:
+        models.load_state_dict(state["models"])
+    except RuntimeError as e:
+        detail = "; ".join(x.strip() for x in str(e).splitlines()[1:3])
+        detail = detail if len(detail) <= 240 else detail[:240] + " ..."
+        raise CheckpointError(f"{path}: its models do not fit this version's model layout ({detail}): it "
+                              "was written by another laqbl_rl "
+                              "version; evaluate it with that version, or train anew") from None
+
+
+def load_policy_for_eval(path, env_name: str | None, num_envs: int, seed: int, method: str | None = None,
+                         **options):
     """Rebuild a checkpoint's env stack and policy for ``laqbl_rl.evaluate`` (sampling from the policy).
 
-    The map is the training run's (``map_seed`` = its seed) unless ``map_seed`` is given; the episodes
-    follow ``seed``, which should differ from the training seeds.
+    Every env setting (:data:`EVAL_SETTINGS`; ``render`` for the pipe) that ``options`` leaves out or
+    sets to ``None`` is the checkpoint's training config's; ``env_name`` and ``method`` (``None``: the
+    checkpoint's) must match the checkpoint. The map is the training run's (``map_seed`` = its seed)
+    unless ``map_seed`` is given; the episodes follow ``seed``, which should differ from the training
+    seeds. Returns ``(env, policy, info)``; ``info["settings"]`` holds the settings used (with
+    ``map_seed``) and ``info["overrides"]`` the keys that ``options`` set.
     """
     from tensordict.nn import InteractionType, set_interaction_type
 
@@ -91,13 +154,21 @@ def load_policy_for_eval(path, env_name: str, num_envs: int, seed: int, method: 
     cfg = from_dict(state["config"])
     if method is not None and method != cfg.method:
         raise ValueError(f"checkpoint {path} was trained with method={cfg.method!r}, not {method!r}")
-    if env_name != cfg.env.name:
+    if env_name is not None and env_name != cfg.env.name:
         raise ValueError(f"checkpoint {path} was trained on env {cfg.env.name!r}, not {env_name!r}")
-    if options.get("map_seed") is None:
-        options["map_seed"] = cfg.seed
-    env = make_env_for(cfg, num_envs, seed, **options)
+    given = {k: v for k, v in options.items() if v is not None}
+    if cfg.env.name != "pipe" and {"render", "num_workers"} & set(given):
+        raise ValueError(f"--render and --num-workers apply to --env pipe only; checkpoint {path} was trained on "
+                         f"env {cfg.env.name!r}")
+    settings = {k: getattr(cfg.env, k) for k in EVAL_SETTINGS}
+    if cfg.env.name == "pipe":
+        settings["render"] = cfg.env.render
+    settings["map_seed"] = cfg.seed
+    overrides = sorted(k for k in given if k in settings)
+    settings.update({k: given[k] for k in overrides})
+    env = make_env_for(cfg, num_envs, seed, **{**given, **settings})
     models = build_models(cfg, env)
-    models.load_state_dict(state["models"])
+    load_models(models, state, path)
     models.eval()
     policy_module = models.policy
 
@@ -105,4 +176,5 @@ def load_policy_for_eval(path, env_name: str, num_envs: int, seed: int, method: 
         with set_interaction_type(InteractionType.RANDOM):
             return policy_module(td)
 
-    return env, policy, {"frames": state["frames"], "config": state["config"]}
+    return env, policy, {"frames": state["frames"], "config": state["config"], "method": cfg.method,
+                         "env": cfg.env.name, "settings": settings, "overrides": overrides}

@@ -4,13 +4,16 @@ Defaults are the paper's grid setting (Section V.B: p_expert 0.5, r~ 0.4, query 
 2..4, 200-step episodes) and LTL2Action's PPO hyperparameters (shared/notes/ltl2action.md: 16 envs x
 128 steps, minibatch 256, 4 epochs, Adam 3e-4 eps 1e-8, discount 0.94, GAE lambda 0.95, clip 0.2 with
 the value loss clipped too, entropy 0.01, value coefficient 0.5, grad-norm clip 0.5, no advantage
-normalisation). :func:`from_dict` rejects any key it does not know.
+normalisation). The discount 0.94 applies per own decision of each actor (``loss.discount``), which is
+what it meant in LTL2Action (one decision per move). :func:`from_dict` rejects any key it does not know.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from typing import Any
+
+from ..env_options import PipeOptions
 
 __all__ = [
     "CollectorConfig",
@@ -30,33 +33,31 @@ class ConfigError(ValueError):
 
 
 @dataclass
-class EnvConfig:
+class EnvConfig(PipeOptions):
+    """The env group: the stack's settings with their defaults from :class:`~laqbl_rl.env_options.EnvOptions`
+    (``max_steps``, ``depth``, ``task_sampler``, ``detector``, ``p_expert``, ``p_high``, ``p_low``,
+    ``query_failure_prob``, ``bonus``, ``max_support``, ``max_nodes``, ``new_map_each_episode``) and
+    :class:`~laqbl_rl.env_options.PipeOptions` (``render``, ``num_workers``: pipe only), plus:"""
+
     name: str = "grid"  #: grid | pipe
     num_envs: int = 16  #: envs stepped together in the collector's batched env
-    max_steps: int = 200  #: episode length in env steps (paper: 200; move and query steps count)
-    depth: str = "2-4"  #: task depth range of the grid task space
-    detector: str = "expert_beginner"
-    p_expert: float = 0.5
-    p_high: float = 0.95
-    p_low: float = 0.5
-    query_failure_prob: float = 0.1
-    bonus: float = 0.4  #: r~
-    max_support: int = 8  #: K
-    max_nodes: int = 64  #: N
-    new_map_each_episode: bool = False
-    render: str = "live"  #: pipe only: live (render every step) | cache (48 images rendered once; exact)
-    num_workers: int = 0  #: pipe only: render processes for render=live (0: in the collector's process)
 
 
 @dataclass
 class CollectorConfig:
     frames_per_batch: int = 2048  #: 16 envs x 128 steps
     total_frames: int = 20_000_000  #: LTL2Action's letter-grid budget
+    #: collect in a worker process while the update runs here (both cores; at most one update of
+    #: policy lag: trainer.make_collector); false: collect and update in turn in one process
+    async_collection: bool = True
 
 
 @dataclass
 class LossConfig:
-    gamma: float = 0.94  #: per env step
+    gamma: float = 0.99  #: per own decision (``discount``); LTL2Action: 0.94 (README, "The objective check")
+    #: per_decision: each actor discounts by gamma per own decision (rewards within the interval
+    #: undiscounted); per_step: by gamma per env step (training.advantage has the maths)
+    discount: str = "per_decision"
     lmbda: float = 0.95
     clip_epsilon: float = 0.2
     clip_value: bool = True
@@ -82,6 +83,9 @@ class LoggerConfig:
     log_interval: int = 1  #: updates between log lines
     checkpoint_interval: int = 10  #: updates between checkpoints (one is always written at the end)
     progress_bar: bool = True
+    #: start over in a run folder that already holds a run (its old folder is moved aside to
+    #: <run name>.old-<time> first); without it, training there needs resume=true (see training.run_dir)
+    overwrite: bool = False
 
 
 @dataclass
@@ -122,11 +126,66 @@ class TrainConfig:
             raise ConfigError(f"env.render={self.env.render!r}: choose live or cache")
         if self.env.name == "pipe" and self.env.new_map_each_episode:
             raise ConfigError("env.new_map_each_episode=true: the pipe env's layout is fixed")
+        if self.env.name == "pipe" and self.env.num_workers > 0 and self.collector.async_collection:
+            raise ConfigError("env.num_workers > 0 (render processes) needs collector.async_collection=false: "
+                              "the collector's worker process cannot start render processes of its own")
         if self.env.num_workers < 0:
             raise ConfigError(f"env.num_workers must be >= 0, got {self.env.num_workers}")
+        if self.seed < 0:
+            raise ConfigError(f"seed must be >= 0 (it seeds the map, the episodes and torch), got {self.seed}")
+        for name, value in (("env.p_expert", self.env.p_expert), ("env.p_high", self.env.p_high),
+                            ("env.p_low", self.env.p_low), ("env.query_failure_prob", self.env.query_failure_prob)):
+            if not 0.0 <= value <= 1.0:
+                raise ConfigError(f"{name} is a probability: it must be in [0, 1], got {value}")
+        if self.env.bonus < 0:
+            raise ConfigError(f"env.bonus (r~, paid when the truth completes the uncertain disjunct) must be >= 0, "
+                              f"got {self.env.bonus}")
+        for name, value in (("env.max_support", self.env.max_support), ("env.max_steps", self.env.max_steps)):
+            if value < 1:
+                raise ConfigError(f"{name} must be >= 1, got {value}")
+        largest = _largest_formula(self.env)
+        if largest > self.env.max_nodes:
+            raise ConfigError(
+                f"env.max_nodes={self.env.max_nodes} is too small for env.task_sampler={self.env.task_sampler!r} "
+                f"(env.depth={self.env.depth!r}): its largest formula (a task, or what progression makes of one) "
+                f"has {largest} nodes, and every formula of the belief must fit in env.max_nodes; set "
+                f"env.max_nodes={largest} or more"
+            )
+        from .advantage import DISCOUNT_MODES
+
+        if self.loss.discount not in DISCOUNT_MODES:
+            raise ConfigError(f"loss.discount={self.loss.discount!r}: choose one of {DISCOUNT_MODES}")
+        if not 0.0 < self.loss.gamma <= 1.0:
+            raise ConfigError(f"loss.gamma must be in (0, 1], got {self.loss.gamma}")
+        if not 0.0 <= self.loss.lmbda <= 1.0:
+            raise ConfigError(f"loss.lmbda must be in [0, 1], got {self.loss.lmbda}")
         if self.logger.backend not in ("csv", "tensorboard", "none"):
             raise ConfigError(f"logger.backend={self.logger.backend!r}: choose csv, tensorboard or none")
         return self
+
+
+def _largest_formula(env: EnvConfig) -> int:
+    """``max_formula_size()`` of the task sampler the env of ``env`` gets (0 if the sampler cannot tell);
+    a sampler that cannot be built is a :class:`ConfigError` naming ``env.task_sampler`` and ``env.depth``."""
+    from ..envs.factory import resolve_sampler
+    from ..ltl.samplers import GridTaskSampler
+
+    try:
+        if env.name == "pipe":
+            from ..envs.pipe import PipeLTLEnv
+            from ..envs.pipe_factory import pipe_task_sampler
+
+            props, default = PipeLTLEnv.propositions, pipe_task_sampler(env.depth)
+        else:
+            from ..envs.grid import GridLTLEnv
+
+            props = GridLTLEnv.propositions
+            default = GridTaskSampler(depth=env.depth, others=props[2:])
+        sampler = resolve_sampler(env.task_sampler, default, props, env.depth)
+    except ValueError as e:
+        raise ConfigError(f"env.task_sampler={env.task_sampler!r} with env.depth={env.depth!r}: {e}") from None
+    size_of = getattr(sampler, "max_formula_size", None)
+    return size_of() if callable(size_of) else 0
 
 
 def _build(cls, data: dict[str, Any], path: str):

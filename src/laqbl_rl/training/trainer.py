@@ -9,9 +9,10 @@ preceding decision), ``ClipPPOLoss`` and Adam optimizer. :func:`train` is the wh
 
 from __future__ import annotations
 
+import functools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import torch
@@ -20,24 +21,27 @@ from torchrl.collectors import Collector
 from torchrl.objectives import ClipPPOLoss
 
 from .. import keys
+from ..env_options import EnvOptions, PipeOptions
+from ..envs.cells import NUM_MOVES
 from ..graphs import FormulaVocabulary
+from ..methods import QUERY_PHASE, method_spec
 from ..metrics import EpisodeMetrics
-from ..models import make_laqbl_policies
+from ..models import make_laqbl_policies, value_operator
 from ..models.phase_policy import PhaseGatedPolicy
 from .advantage import decision_point_gae
-from .checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+from .checkpoint import load_models, rng_state, save_checkpoint, set_rng_state
 from .config import TrainConfig, to_dict
-from .logging import make_logger, truncate_csv_logs
+from .run_dir import open_run
 
-__all__ = ["AgentModels", "build_models", "make_env_for", "train"]
+__all__ = ["AgentModels", "build_models", "make_env_for", "ppo_step", "train"]
 
 
 def make_env_for(cfg: TrainConfig, num_envs: int, seed: int, **overrides):
     """The env stack of ``cfg.method`` (training: ``seed`` = cfg.seed; evaluation: a test seed)."""
     e = cfg.env
-    options = dict(depth=e.depth, detector=e.detector, p_expert=e.p_expert, p_high=e.p_high, p_low=e.p_low,
-                   query_failure_prob=e.query_failure_prob, bonus=e.bonus, max_support=e.max_support,
-                   max_nodes=e.max_nodes, max_steps=e.max_steps, new_map_each_episode=e.new_map_each_episode)
+    # the env group's settings of the factory (EnvOptions; PipeOptions adds the pipe's rendering)
+    names = [f.name for f in fields(EnvOptions if e.name == "grid" else PipeOptions)]
+    options = {k: getattr(e, k) for k in names}
     options.update({k: v for k, v in overrides.items() if v is not None})
     if e.name == "grid":
         from ..envs import make_grid_env
@@ -45,39 +49,32 @@ def make_env_for(cfg: TrainConfig, num_envs: int, seed: int, **overrides):
         return make_grid_env(num_envs, cfg.method, seed, **options)
     from ..envs import make_pipe_env
 
-    options.pop("new_map_each_episode", None)
-    options.setdefault("render", e.render)
-    options.setdefault("num_workers", e.num_workers)
     return make_pipe_env(num_envs, cfg.method, seed, **options)
 
 
 class AgentModels(nn.Module):
     """The trained modules of one run (what a checkpoint's ``models`` entry holds).
 
-    ``actors``: per action key (``action``, ``query``) its ProbabilisticActor, critic and own phase
-    (0 move steps, 1 query steps, ``None`` every step).
+    ``policies``: per action key (``action``, ``query``) its ``ActorValueOperator`` (trunk, actor head,
+    critic head: :func:`~laqbl_rl.models.make_actor_critic`); ``phases``: per action key the phase on
+    which that actor decides (``MOVE_PHASE`` move steps, ``QUERY_PHASE`` query steps, ``None`` every step);
+    ``policy``: what the collector runs. The actors are the method's (:meth:`~laqbl_rl.methods.MethodSpec.actors`).
     """
 
     def __init__(self, cfg: TrainConfig, propositions, state: str):
         super().__init__()
         vocab = FormulaVocabulary(propositions).size
-        nets = make_laqbl_policies(vocab, n_moves=4, state=state, query_as_action=cfg.method == "query_action")
-        self.action_actor, self.action_critic = nets.action_actor, nets.action_critic
-        self.query_actor, self.query_critic = None, None
-        if cfg.method in ("ours", "ltl2action"):
-            self.query_actor, self.query_critic = nets.query_actor, nets.query_critic
+        spec = method_spec(cfg.method)
+        actors = spec.actors(NUM_MOVES)  # {action key: (phase, number of actions)}
+        nets = make_laqbl_policies(vocab, n_moves=NUM_MOVES, state=state, method=spec)
+        self.policies = nn.ModuleDict(nets.operators)
+        self.phases = {key: phase for key, (phase, _n) in actors.items()}
+        if len(actors) > 1:
             # each actor runs only on the rows of its phase (same keys as TensorDictSequential(pi^a, pi^q))
-            self.policy = PhaseGatedPolicy({0: self.action_actor, 1: self.query_actor}, {0: 4, 1: 2})
-            self.phases = {keys.ACTION: 0, keys.QUERY: 1}
-        elif cfg.method == "regular_query":
-            self.policy = self.action_actor
-            self.phases = {keys.ACTION: 0}
-        else:  # query_action: one actor on every step
-            self.policy = self.action_actor
-            self.phases = {keys.ACTION: None}
-
-    def actor_critic(self, key: str):
-        return (self.action_actor, self.action_critic) if key == keys.ACTION else (self.query_actor, self.query_critic)
+            self.policy = PhaseGatedPolicy({phase: nets.actors[key] for key, (phase, _n) in actors.items()},
+                                           {phase: n for phase, n in actors.values()})
+        else:  # one actor: on its phase's steps (regular_query) or on every step (query_action)
+            self.policy = nets.action_actor
 
 
 def build_models(cfg: TrainConfig, env) -> AgentModels:
@@ -85,13 +82,37 @@ def build_models(cfg: TrainConfig, env) -> AgentModels:
     return AgentModels(cfg, base.propositions, "grid" if cfg.env.name == "grid" else "pipe")
 
 
+def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int):
+    """The run's TorchRL collector.
+
+    ``collector.async_collection=true`` (default): one worker process steps its own copy of the env stack
+    (built there from ``cfg``) while this process runs the PPO update, so collection and the update use
+    both cores. The worker receives the new weights through ``update_policy_weights_()`` after each
+    update and switches to them within the batch it is collecting: a batch is collected by the weights
+    of the update before the previous one and of the previous one (measured: tests/test_training.py),
+    at most one update behind. PPO's ratio uses the log-probs logged with each action, so it stays the
+    ratio to the behaviour policy. ``false``: collection and update alternate in this process.
+    """
+    fpb = cfg.collector.frames_per_batch
+    if not cfg.collector.async_collection:
+        return Collector(env, policy, frames_per_batch=fpb, total_frames=total_frames,
+                         auto_register_policy_transforms=False)
+    env.close()  # the worker builds its own
+    make = functools.partial(make_env_for, cfg, cfg.env.num_envs, seed, map_seed=cfg.seed)
+    return Collector([make], policy, num_collectors=1, sync=False, frames_per_batch=fpb,
+                     total_frames=total_frames, auto_register_policy_transforms=False,
+                     num_threads=cfg.threads, num_sub_threads=cfg.threads)
+
+
 @dataclass
 class _Learner:
-    """One actor's PPO machinery."""
+    """One actor's PPO machinery: its trunk (written once per minibatch), the loss on its two heads, the
+    value operator (trunk + critic head) for the advantages, and its optimizer (trunk and heads)."""
 
     key: str
     phase: int | None
-    critic: nn.Module
+    trunk: nn.Module
+    value: nn.Module
     loss: ClipPPOLoss
     optim: torch.optim.Optimizer
 
@@ -99,89 +120,91 @@ class _Learner:
 def _make_learners(cfg: TrainConfig, models: AgentModels) -> list[_Learner]:
     out = []
     for key, phase in models.phases.items():
-        actor, critic = models.actor_critic(key)
-        loss = ClipPPOLoss(actor, critic, clip_epsilon=cfg.loss.clip_epsilon, entropy_coeff=cfg.loss.entropy_coeff,
-                           critic_coeff=cfg.loss.critic_coeff, loss_critic_type="l2",
-                           clip_value=cfg.loss.clip_epsilon if cfg.loss.clip_value else None,
+        policy = models.policies[key]
+        loss = ClipPPOLoss(policy.get_policy_head(), policy.get_value_head(), clip_epsilon=cfg.loss.clip_epsilon,
+                           entropy_coeff=cfg.loss.entropy_coeff, critic_coeff=cfg.loss.critic_coeff,
+                           loss_critic_type="l2", clip_value=cfg.loss.clip_epsilon if cfg.loss.clip_value else None,
                            normalize_advantage=cfg.loss.normalize_advantage)
         loss.set_keys(action=key, sample_log_prob=f"{key}_log_prob", value=f"{key}_value",
                       advantage=f"{key}_advantage", value_target=f"{key}_value_target")
-        params = list({id(p): p for p in loss.parameters()}.values())
-        optim = torch.optim.Adam(params, lr=cfg.optim.lr, eps=cfg.optim.eps)
-        out.append(_Learner(key, phase, critic, loss, optim))
+        params = list({id(p): p for p in (*policy.parameters(), *loss.parameters())}.values())
+        # fused: one kernel for all parameters (CPU and CUDA), the same maths as the default loop
+        optim = torch.optim.Adam(params, lr=cfg.optim.lr, eps=cfg.optim.eps, fused=True)
+        out.append(_Learner(key, phase, policy.module[0], value_operator(policy), loss, optim))
     return out
 
 
 @torch.no_grad()
-def _advantages(batch, learner: _Learner, cfg: TrainConfig) -> torch.Tensor:
-    """Writes ``<key>_advantage`` / ``_value_target`` / ``_value`` into ``batch`` [B,T]; returns the
-    mask of this actor's usable decisions."""
+def _advantages(batch, ln: _Learner, cfg: TrainConfig) -> torch.Tensor:
+    """Decision-point GAE for one actor: writes ``<key>_value`` / ``_advantage`` / ``_value_target`` into
+    ``batch`` [B,T] and returns the mask of this actor's usable decisions."""
     b, t = batch.shape
-    flat = batch.reshape(-1)
-    learner.critic(flat)
-    value = flat.get(f"{learner.key}_value").reshape(b, t)
-    batch.set(f"{learner.key}_value", value.unsqueeze(-1))
+    value = ln.value(batch.reshape(-1)).get(f"{ln.key}_value").reshape(b, t)
     last = batch[:, -1].get("next").clone(False)
-    next_value = learner.critic(last).get(f"{learner.key}_value").reshape(b)
-    if learner.phase is None:
-        own = torch.ones(b, t, dtype=torch.bool)
-        next_own = torch.ones(b, dtype=torch.bool)
+    next_value = ln.value(last).get(f"{ln.key}_value").reshape(b)
+    if ln.phase is None:
+        own, next_own = torch.ones(b, t, dtype=torch.bool), torch.ones(b, dtype=torch.bool)
     else:
-        own = batch.get(keys.PHASE) == learner.phase
-        next_own = last.get(keys.PHASE) == learner.phase
+        own, next_own = batch.get(keys.PHASE) == ln.phase, last.get(keys.PHASE) == ln.phase
     adv, target, valid = decision_point_gae(
         batch.get(("next", keys.REWARD)).reshape(b, t), batch.get(("next", keys.DONE)).reshape(b, t), own, value,
-        next_value, next_own, cfg.loss.gamma, cfg.loss.lmbda)
-    batch.set(f"{learner.key}_advantage", adv.unsqueeze(-1))
-    batch.set(f"{learner.key}_value_target", target.unsqueeze(-1))
+        next_value, next_own, cfg.loss.gamma, cfg.loss.lmbda, cfg.loss.discount)
+    batch.set(f"{ln.key}_value", value.unsqueeze(-1))
+    batch.set(f"{ln.key}_advantage", adv.unsqueeze(-1))
+    batch.set(f"{ln.key}_value_target", target.unsqueeze(-1))
     return own & valid
 
 
-def _update(learner: _Learner, data, cfg: TrainConfig) -> dict[str, float]:
-    """PPO epochs over this actor's own decisions; returns the mean of the loss terms."""
-    n = data.shape[0]
-    sums: dict[str, float] = {}
-    count = 0
-    for _ in range(cfg.loss.epochs):
-        for idx in torch.randperm(n).split(cfg.loss.minibatch_size):
-            out = learner.loss(data[idx])
-            loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
-            learner.optim.zero_grad()
-            loss.backward()
-            grad = torch.nn.utils.clip_grad_norm_(learner.optim.param_groups[0]["params"], cfg.optim.max_grad_norm)
-            learner.optim.step()
-            for k in ("loss_objective", "loss_critic", "loss_entropy", "entropy", "clip_fraction", "kl_approx"):
-                if k in out.keys():
-                    sums[k] = sums.get(k, 0.0) + float(out[k].detach().mean())
-            sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad)
-            count += 1
-    return {k: v / max(count, 1) for k, v in sums.items()}
+_TERMS = ("loss_objective", "loss_critic", "loss_entropy", "entropy", "clip_fraction", "kl_approx")
+
+
+def ppo_step(batch, learners: list[_Learner], cfg: TrainConfig) -> dict[str, dict[str, float]]:
+    """One update on a collected batch ``[B, T]``: for each actor, advantages on its own decisions, then
+    ``loss.epochs`` passes of minibatches: trunk -> PPO loss on the heads -> backward -> clip -> Adam step.
+    Returns the mean of the loss terms per actor."""
+    out = {}
+    for ln in learners:
+        data = batch[_advantages(batch, ln, cfg)]  # this actor's own, complete decisions
+        if f"{ln.key}_advantage" not in data.keys():  # ClipPPOLoss would silently run its own GAE
+            raise RuntimeError(f"{ln.key}_advantage missing from the batch: advantages must be computed first")
+        sums, count = dict.fromkeys(_TERMS + ("grad_norm",), 0.0), 0
+        adv = data.get(f"{ln.key}_advantage")  # its scale against the entropy bonus: README, "Training"
+        stats = {"advantage_std": float(adv.std()) if adv.numel() > 1 else 0.0,
+                 "advantage_abs_mean": float(adv.abs().mean()) if adv.numel() else 0.0}
+        for _ in range(cfg.loss.epochs):
+            for idx in torch.randperm(data.shape[0]).split(cfg.loss.minibatch_size):
+                mb = ln.trunk(data[idx])  # <key>_features, once for both heads
+                terms = ln.loss(mb)
+                loss = terms["loss_objective"] + terms["loss_critic"] + terms["loss_entropy"]
+                ln.optim.zero_grad()
+                loss.backward()
+                grad = torch.nn.utils.clip_grad_norm_(ln.optim.param_groups[0]["params"], cfg.optim.max_grad_norm)
+                ln.optim.step()
+                for k in _TERMS:
+                    if k in terms.keys():
+                        sums[k] += float(terms[k].detach().mean())
+                sums["grad_norm"] += float(grad)
+                count += 1
+        out[ln.key] = {**{k: v / max(count, 1) for k, v in sums.items()}, **stats}
+    return out
 
 
 def train(cfg: TrainConfig) -> dict:
     """Train ``cfg.method`` and return the last logged metrics. Resumes when ``cfg.resume``."""
     torch.set_num_threads(cfg.threads)
-    run_dir = Path(cfg.logger.log_dir) / cfg.run_name
-    ckpt_path = run_dir / "checkpoint.pt"
-    frames, updates = 0, 0
-    state = None
-    if cfg.resume and ckpt_path.exists():
-        state = load_checkpoint(ckpt_path)
-        frames, updates = state["frames"], state["updates"]
+    # the run folder: refuses to mix two runs or to resume with another config, loads the checkpoint
+    # when resuming, removes killed saves' temp files, opens the logger, writes config.json (run_dir.py)
+    frames, updates, state, run_dir, ckpt_path, logger = open_run(cfg)
     torch.manual_seed(cfg.seed)
     # a resumed run starts fresh episodes from a seed of its own (the map stays: map_seed = cfg.seed)
     env = make_env_for(cfg, cfg.env.num_envs, cfg.seed + 1_000_003 * updates, map_seed=cfg.seed)
     models = build_models(cfg, env)
     learners = _make_learners(cfg, models)
     if state is not None:
-        models.load_state_dict(state["models"])
+        load_models(models, state, ckpt_path)
         for ln in learners:
             ln.optim.load_state_dict(state["optimizers"][ln.key])
         set_rng_state(state["rng"])
-    if state is not None and cfg.logger.backend == "csv":
-        truncate_csv_logs(run_dir, frames)
-    logger = make_logger(cfg, run_dir)
-    _write_config(cfg, run_dir)
     print(f"[laqbl_rl] run {cfg.run_name}: logs in {run_dir} ({cfg.logger.backend}), checkpoint {ckpt_path}"
           + (f", resumed at {frames} frames" if state is not None else ""), flush=True)
 
@@ -189,9 +212,8 @@ def train(cfg: TrainConfig) -> dict:
     metrics_out: dict = {"frames": frames}
     if remaining <= 0:
         return metrics_out
-    collector = Collector(env, models.policy, frames_per_batch=cfg.collector.frames_per_batch,
-                          total_frames=math.ceil(remaining / cfg.collector.frames_per_batch)
-                          * cfg.collector.frames_per_batch, auto_register_policy_transforms=False)
+    total = math.ceil(remaining / cfg.collector.frames_per_batch) * cfg.collector.frames_per_batch
+    collector = make_collector(cfg, env, models.policy, total, seed=cfg.seed + 1_000_003 * updates)
     bar = _progress(cfg, frames)
     t_last = time.perf_counter()
 
@@ -206,8 +228,7 @@ def train(cfg: TrainConfig) -> dict:
             batch = batch.reshape(cfg.env.num_envs, -1) if batch.ndim == 1 else batch
             episodes = EpisodeMetrics(batch.shape[0])
             episodes.update_batch(batch)
-            masks = {ln.key: _advantages(batch, ln, cfg) for ln in learners}
-            losses = {ln.key: _update(ln, batch[masks[ln.key]], cfg) for ln in learners}
+            losses = ppo_step(batch, learners, cfg)
             collector.update_policy_weights_()
             frames += batch.numel()
             updates += 1
@@ -252,7 +273,7 @@ def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, c
             out[f"train/{k}" if k != "return_mean" else "return_mean"] = float(v)
     phase = batch.get(keys.PHASE, None)
     if phase is not None and keys.QUERY in batch.keys():
-        on_query = phase == 1
+        on_query = phase == QUERY_PHASE
         queries = batch.get(keys.QUERY)[on_query]
         out["train/query_rate"] = float((queries == 1).float().mean()) if on_query.any() else 0.0
     for key, terms in losses.items():

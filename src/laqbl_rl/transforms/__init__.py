@@ -3,7 +3,8 @@ Section IV): :class:`EventDetector` -> a query transform (:class:`QueryTurns` or
 -> :class:`BeliefProgression`.
 
 The env underneath must write ``labels`` (bool [B,P]: the propositions true in the current state).
-This package imports nothing from ``laqbl_rl.envs``, ``models`` or ``training``: other TorchRL
+This package imports nothing from ``laqbl_rl.envs``, ``models`` or ``training`` (only the pure-Python core
+and the phase constants of ``laqbl_rl.methods``, which imports none of them either): other TorchRL
 projects can stack it on their own envs (see README, "Using the transforms on your own env").
 """
 

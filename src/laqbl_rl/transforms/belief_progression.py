@@ -18,6 +18,9 @@ key                        shape / dtype       meaning
 ``completed_uncertain``    [B] bool            it ended with a belief branch completing the uncertain disjunct
 ``truth_uncertain``        [B] bool            the truth completed it (r~ paid)
 ``pruned_mass``            [B] float32         belief mass dropped by the K cap this episode
+``completed_weight``       [B] float32         on the terminating step: the belief of the branches that
+                                               became true (< 1: the agent ended its episode on a
+                                               branch it only partly believed; 0 on other steps)
 =========================  ==================  =========================================================
 
 Inputs: ``evidence`` (what reaches the belief, from a query transform), falling back to
@@ -45,7 +48,7 @@ from ..belief import DEFAULT_MAX_SUPPORT, EMPTY, EpisodeBelief
 from ..graphs import FormulaGraphEncoder
 from ..ltl import progress
 from ..ltl.samplers import GridTaskSampler, TaskSampler
-from ._util import reset_mask
+from ._util import check_labels, check_when_stacked, reset_mask
 
 __all__ = ["BeliefProgression"]
 
@@ -68,7 +71,8 @@ class BeliefProgression(Transform):
         task_sampler: draws a :class:`~laqbl_rl.ltl.samplers.Task` per episode (default: the paper's grid tasks).
         bonus: r~ (paper 0.4).
         max_support: K, the belief's support cap (default 8).
-        max_nodes: N, the node cap of one formula graph (default 64).
+        max_nodes: N, the node cap of one formula graph (default 64); must be at least the sampler's
+            ``max_formula_size()`` where it has one (the samplers of :mod:`laqbl_rl.ltl.samplers` do).
         most_likely: the LTL2Action baseline's most-likely progression instead of the belief.
         seed: seed of the task draws and of most-likely tie breaks.
     """
@@ -87,6 +91,16 @@ class BeliefProgression(Transform):
         self.max_support = int(max_support)
         self.encoder = FormulaGraphEncoder(self.propositions, max_nodes=max_nodes)
         self.max_nodes = max_nodes
+        # every formula the belief holds is encoded in max_nodes nodes: check that the sampler's largest fits
+        size_of = getattr(self.task_sampler, "max_formula_size", None)
+        largest = size_of() if callable(size_of) else 0
+        if largest > max_nodes:
+            raise ValueError(
+                f"max_nodes={max_nodes} is too small for the task sampler {type(self.task_sampler).__name__}: its "
+                f"largest formula (a task, or what progression makes of one) has {largest} nodes, and each "
+                f"formula of the belief is a graph of at most max_nodes nodes; pass max_nodes={largest} or "
+                f"more (env.max_nodes in a training config)"
+            )
         self.rng = random.Random(0 if seed is None else int(seed))
         self._sigma = [frozenset((p,)) for p in self.propositions] + [EMPTY]  # sigma^p per column of O
         self.episodes: list[EpisodeBelief] = []
@@ -148,6 +162,7 @@ class BeliefProgression(Transform):
         z = torch.zeros(b, dtype=torch.bool)
         for k in _BOOL_OUT:
             tensordict_reset.set(k, z.clone())
+        tensordict_reset.set(keys.COMPLETED_WEIGHT, torch.zeros(b))
         return tensordict_reset
 
     def _step(self, tensordict, next_tensordict):
@@ -166,7 +181,7 @@ class BeliefProgression(Transform):
         stable_t = torch.tensor(self._stable, dtype=torch.bool)
         todo = (~(is_null & stable_t)).nonzero().squeeze(-1).tolist()
 
-        ended: list[tuple[int, float, bool, bool, bool]] = []  # (env, reward, success, completed_u, truth_u)
+        ended: list[tuple] = []  # (env, reward, success, completed_u, truth_u, completed_weight)
         if todo:
             ev_rows = evidence[todo].tolist()
             truth_rows = (labels[todo] & queried[todo].unsqueeze(-1)).tolist()
@@ -184,27 +199,53 @@ class BeliefProgression(Transform):
                              and progress(ep.truth, EMPTY) is ep.truth
                              and progress(ep.truth_u, EMPTY) is ep.truth_u)
                 if out.terminated:
-                    ended.append((i, out.reward, out.success, out.completed_uncertain, out.truth_uncertain))
+                    ended.append((i, out.reward, out.success, out.completed_uncertain, out.truth_uncertain,
+                                  out.completed_weight))
         self._write(next_tensordict)
         reward = torch.zeros(b, 1)
         term = torch.zeros(b, 1, dtype=torch.bool)
         flags = {k: torch.zeros(b, dtype=torch.bool) for k in _BOOL_OUT}
+        completed_weight = torch.zeros(b)
         if ended:
             idx = torch.tensor([e[0] for e in ended])
             reward[idx, 0] = torch.tensor([e[1] for e in ended])
             term[idx] = True
             for n, k in enumerate(_BOOL_OUT):  # SUCCESS, COMPLETED_UNCERTAIN, TRUTH_UNCERTAIN
                 flags[k][idx] = torch.tensor([e[2 + n] for e in ended])
+            completed_weight[idx] = torch.tensor([e[5] for e in ended], dtype=torch.float32)
         r = next_tensordict.get(keys.REWARD, None)
         next_tensordict.set(keys.REWARD, reward if r is None else r + reward)
         next_tensordict.set(keys.TERMINATED, next_tensordict.get(keys.TERMINATED) | term)
         next_tensordict.set(keys.DONE, next_tensordict.get(keys.DONE) | term)
         for k in _BOOL_OUT:
             next_tensordict.set(k, flags[k])
+        next_tensordict.set(keys.COMPLETED_WEIGHT, completed_weight)
         return next_tensordict
 
     # -- specs -------------------------------------------------------------------------------------
+    def set_container(self, container) -> None:
+        super().set_container(container)
+        check_when_stacked(self)  # a wrong stack fails when it is built (_util.check_when_stacked)
+
+    def _check_observation_spec(self, observation_spec: Composite) -> None:
+        """``labels`` (bool, one column per proposition); the evidence (or detector output) over P + null."""
+        check_labels(observation_spec, "BeliefProgression", len(self.propositions))
+        if observation_spec.get(keys.BELIEF_WEIGHTS, None) is not None:
+            raise ValueError("BeliefProgression: the env below it already has a belief: use one per stack")
+        for key in (keys.EVIDENCE, keys.DETECTOR_OUTPUT):
+            spec = observation_spec.get(key, None)
+            if spec is not None and spec.shape[-1] != len(self.propositions) + 1:
+                raise ValueError(
+                    f"BeliefProgression: {key!r} has {spec.shape[-1]} columns, expected one per proposition plus "
+                    f"the null proposition ({len(self.propositions) + 1}): give the EventDetector and "
+                    f"BeliefProgression the same proposition names"
+                )
+
+    def _check_action_spec(self, action_spec: Composite) -> None:
+        pass
+
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        self._check_observation_spec(observation_spec)
         shape = observation_spec.shape
         k, n = self.slots, self.max_nodes
         vocab = len(self.propositions) + 10
@@ -214,6 +255,7 @@ class BeliefProgression(Transform):
         observation_spec[keys.BELIEF_WEIGHTS] = Bounded(0.0, 1.0, shape=(*shape, k), dtype=torch.float32)
         observation_spec[keys.BELIEF_MASK] = Binary(n=None, shape=(*shape, k), dtype=torch.bool)
         observation_spec[keys.PRUNED_MASS] = Bounded(0.0, 1.0, shape=shape, dtype=torch.float32)
+        observation_spec[keys.COMPLETED_WEIGHT] = Bounded(0.0, 1.0, shape=shape, dtype=torch.float32)
         for key in _BOOL_OUT:
             observation_spec[key] = Binary(n=None, shape=shape, dtype=torch.bool)
         return observation_spec

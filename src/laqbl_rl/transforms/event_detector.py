@@ -23,7 +23,8 @@ Each query is an independent draw. Away from uncertain cells it reports the trut
 ========================  ==========================================================================
 
 The drawn kind is written to ``detector_kind`` (0 Expert, 1 Beginner, 2 accuracy, 3 perfect) for
-evaluation; no policy in this project reads it.
+evaluation, and ``uncertain_cell`` (bool [B]) says whether the true event of the current state lies in an
+uncertain group (the agent is on an ab cell); no policy in this project reads either.
 
 At most one proposition may be true per step (``sigma^p = {p}`` in the paper); more raises an error.
 """
@@ -33,11 +34,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
-from torchrl.data import Bounded, Categorical, Composite
+from torchrl.data import Binary, Bounded, Categorical, Composite
 from torchrl.envs.transforms import Transform
 
 from .. import keys
-from ._util import reset_mask
+from ._util import check_labels, check_not_yet, check_when_stacked, reset_mask
 
 __all__ = ["ACCURACY", "BEGINNER", "DETECTOR_KINDS", "EXPERT", "PERFECT", "EventDetector"]
 
@@ -67,7 +68,8 @@ class EventDetector(Transform):
     def __init__(self, propositions: Sequence[str], uncertain_groups: Sequence[Sequence[str]] = (("a", "b"),),
                  kind: str = "expert_beginner", p_expert: float = 0.5, p_high: float = 0.95,
                  p_low: float = 0.5, seed: int | None = None):
-        super().__init__(in_keys=[keys.LABELS], out_keys=[keys.DETECTOR_OUTPUT, keys.DETECTOR_KIND])
+        super().__init__(in_keys=[keys.LABELS],
+                         out_keys=[keys.DETECTOR_OUTPUT, keys.DETECTOR_KIND, keys.UNCERTAIN_CELL])
         self.propositions = tuple(propositions)
         if kind not in DETECTOR_KINDS:
             raise ValueError(f"unknown detector kind {kind!r}; choose one of {DETECTOR_KINDS}")
@@ -127,6 +129,7 @@ class EventDetector(Transform):
         labels = td.get(keys.LABELS)
         td.set(keys.DETECTOR_OUTPUT, self.detect(labels, self.confidence))
         td.set(keys.DETECTOR_KIND, self.detector_kind.clone())
+        td.set(keys.UNCERTAIN_CELL, (labels & (self.group_of >= 0)).any(-1))
         return td
 
     # -- the detector itself -----------------------------------------------------------------------
@@ -170,11 +173,27 @@ class EventDetector(Transform):
         return out
 
     # -- specs and state ---------------------------------------------------------------------------
+    def set_container(self, container) -> None:
+        super().set_container(container)
+        check_when_stacked(self)  # a wrong stack fails when it is built (_util.check_when_stacked)
+
+    def _check_observation_spec(self, observation_spec: Composite) -> None:
+        """What this transform reads must be there: ``labels`` (bool, one column per proposition), and
+        nothing that a later transform of the stack writes."""
+        check_labels(observation_spec, "EventDetector", len(self.propositions))
+        check_not_yet(observation_spec, keys.EVIDENCE, "EventDetector", "QueryTurns/QueryAsAction")
+        check_not_yet(observation_spec, keys.BELIEF_WEIGHTS, "EventDetector", "BeliefProgression")
+
+    def _check_action_spec(self, action_spec: Composite) -> None:
+        pass
+
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        self._check_observation_spec(observation_spec)
         shape = observation_spec.shape
         n = len(self.propositions) + 1
         observation_spec[keys.DETECTOR_OUTPUT] = Bounded(0.0, 1.0, shape=(*shape, n), dtype=torch.float32)
         observation_spec[keys.DETECTOR_KIND] = Categorical(4, shape=shape, dtype=torch.int64)
+        observation_spec[keys.UNCERTAIN_CELL] = Binary(n=None, shape=shape, dtype=torch.bool)
         return observation_spec
 
     def get_extra_state(self):

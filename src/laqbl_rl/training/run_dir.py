@@ -1,0 +1,193 @@
+"""The run folder of a training (``<logger.log_dir>/<run name>/``): one run per folder, never two mixed.
+
+:func:`open_run` is the start of :func:`laqbl_rl.training.train`. It first decides, changing nothing:
+
+- a folder that already holds a run (``checkpoint.pt``, ``config.json``, CSV ``logs/`` or
+  ``tensorboard/``) is trained into only with ``resume=true`` (continue it) or ``logger.overwrite=true``
+  (start over: the old folder is first moved aside to ``<run name>.old-<time>``, never deleted); anything
+  else is refused with a message naming the three ways out (those two and a new ``logger.exp_name``);
+- ``resume=true`` on a checkpoint compares the checkpoint's config with the current one and refuses any
+  difference but those of :func:`safe_to_change` (listing each differing key with both values);
+- ``resume=true`` on a folder with logs but no checkpoint (a run killed before its first checkpoint)
+  starts the run over, saying so: there is no model state to continue, and the old logs are moved aside
+  like ``logger.overwrite=true`` does, so they are kept but not mixed with the new run's. (Refusing would
+  break the usual "always pass resume=true" restart of preempted jobs, which already starts a run that
+  has no folder yet.)
+
+Only then does it change the folder: moves it aside if so decided, removes the temp files that a killed
+checkpoint save left (``checkpoint.pt.*.tmp``, and ``*.csv.tmp`` of an interrupted log truncation), drops
+the CSV rows logged after a resumed checkpoint, opens the logger and writes ``config.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from .checkpoint import load_checkpoint
+from .config import ConfigError, TrainConfig, from_dict, to_dict
+from .logging import make_logger, truncate_csv_logs
+
+__all__ = ["RunDirError", "RunFolder", "config_differences", "open_run", "remove_stale_temp_files",
+           "safe_to_change"]
+
+CHECKPOINT = "checkpoint.pt"
+#: what makes a folder a run's: its checkpoint, its config, its CSV or TensorBoard logs
+RUN_MARKERS = (CHECKPOINT, "config.json", "logs", "tensorboard")
+#: keys a resumed run may change: they do not change what is trained, only how long, how fast, how logged.
+#: ``logger.log_dir`` is among them: the checkpoint was found in <log_dir>/<run name>, so a different
+#: log_dir means the run folder was moved or copied (or the same folder is named by another path, e.g.
+#: relative vs absolute); refusing it would make a moved run impossible to resume.
+SAFE_KEYS = frozenset({"collector.total_frames", "threads", "resume", "env.num_workers"})
+#: the run's name identifies it: a renamed run folder is refused (rename it back, or train a new run)
+UNSAFE_LOGGER_KEYS = frozenset({"logger.exp_name"})
+
+
+class RunDirError(RuntimeError):
+    """Training into this run folder would damage a run (mix two runs, or resume with another config)."""
+
+
+class RunFolder(NamedTuple):
+    """What :func:`open_run` hands to the training loop."""
+
+    frames: int
+    updates: int
+    state: dict | None  #: the checkpoint resumed from, or None for a new run
+    run_dir: Path
+    ckpt_path: Path
+    logger: Any  #: a TorchRL logger, or None for logger.backend=none
+
+
+def safe_to_change(key: str) -> bool:
+    """Whether a resumed run may change config ``key`` (dotted): the frame budget, the torch threads, the
+    pipe env's render processes, ``resume`` itself and the logger settings except the run name."""
+    return key in SAFE_KEYS or (key.startswith("logger.") and key not in UNSAFE_LOGGER_KEYS)
+
+
+def _flat(data: dict, prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for k, v in data.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def config_differences(saved: dict, cfg: TrainConfig) -> list[tuple[str, Any, Any]]:
+    """``(key, saved value, current value)`` for each key that differs and may not change on resume.
+
+    ``saved`` goes through :func:`~laqbl_rl.training.config.from_dict` first (keys added since it was
+    written get their defaults, except ``loss.discount``, which was ``per_step`` before the key existed);
+    ``logger.exp_name`` is compared as the run name it gives.
+    """
+    saved = dict(saved)
+    if isinstance(saved.get("loss"), dict) and "discount" not in saved["loss"]:
+        # written before loss.discount existed: those runs discounted per env step
+        saved["loss"] = {**saved["loss"], "discount": "per_step"}
+    old_cfg = from_dict(saved)
+    old, new = _flat(to_dict(old_cfg)), _flat(to_dict(cfg))
+    old["logger.exp_name"], new["logger.exp_name"] = old_cfg.run_name, cfg.run_name
+    return [(k, old.get(k), new.get(k)) for k in sorted(set(old) | set(new))
+            if old.get(k) != new.get(k) and not safe_to_change(k)]
+
+
+def _run_contents(run_dir: Path) -> list[str]:
+    return [name for name in RUN_MARKERS if (run_dir / name).exists()]
+
+
+def _aside_path(run_dir: Path) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    dest = run_dir.with_name(f"{run_dir.name}.old-{stamp}")
+    n = 1
+    while dest.exists():
+        dest = run_dir.with_name(f"{run_dir.name}.old-{stamp}-{n}")
+        n += 1
+    return dest
+
+
+def remove_stale_temp_files(run_dir: Path) -> list[Path]:
+    """Remove the temp files that killed writes left in ``run_dir``: ``checkpoint.pt.*.tmp`` (an
+    interrupted :func:`~laqbl_rl.training.checkpoint.save_checkpoint`; the checkpoint itself is whole)
+    and ``logs/**/*.csv.tmp`` (an interrupted log truncation). Returns the removed paths."""
+    run_dir = Path(run_dir)
+    stale = [p for p in run_dir.glob(f"{CHECKPOINT}.*.tmp") if p.is_file()]
+    stale += [p for p in (run_dir / "logs").rglob("*.csv.tmp") if p.is_file()]
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return stale
+
+
+def _refusal(run_dir: Path, found: list[str]) -> str:
+    resume = ("resume=true to continue it from its checkpoint" if CHECKPOINT in found else
+              "resume=true (it has no checkpoint: the run is started over, its old contents moved aside)")
+    return (f"{run_dir} already holds a run ({', '.join(found)}); refusing to train into it, which would mix "
+            f"two runs. Either:\n  - {resume},\n"
+            "  - logger.exp_name=<new name> (or another logger.log_dir) to train a separate run, or\n"
+            f"  - logger.overwrite=true to start this run over (the old folder is first moved aside to "
+            f"{run_dir.name}.old-<time>).")
+
+
+def _mismatch(ckpt_path: Path, diffs: list[tuple[str, Any, Any]]) -> str:
+    lines = "\n".join(f"  - {k}: checkpoint {old!r}, now {new!r}" for k, old, new in diffs)
+    return (f"cannot resume {ckpt_path}: it was trained with a different config:\n{lines}\n"
+            "A resumed run may change only collector.total_frames, threads, env.num_workers, resume and the "
+            "logger settings other than exp_name. Use the checkpoint's values to continue it, or "
+            "train a new run (logger.exp_name=<new name>, or logger.overwrite=true to replace this one).")
+
+
+def open_run(cfg: TrainConfig) -> RunFolder:
+    """Check the run folder against ``cfg`` (raising :class:`RunDirError` before changing anything),
+    then prepare it: see the module docstring. Loads the checkpoint when resuming."""
+    run_dir = Path(cfg.logger.log_dir) / cfg.run_name
+    ckpt_path = run_dir / CHECKPOINT
+    if cfg.resume and cfg.logger.overwrite:
+        raise RunDirError("resume=true and logger.overwrite=true contradict each other: choose one (continue "
+                          f"the run in {run_dir}, or start it over)")
+    # -- decide; nothing is changed until every check passed ----------------------------------------
+    found = _run_contents(run_dir)
+    state, aside = None, None
+    if found:
+        if cfg.logger.overwrite:
+            aside = "logger.overwrite=true"
+        elif not cfg.resume:
+            raise RunDirError(_refusal(run_dir, found))
+        elif ckpt_path.is_file():
+            state = load_checkpoint(ckpt_path)
+            try:
+                diffs = config_differences(state["config"], cfg)
+            except (ConfigError, KeyError, TypeError) as e:
+                raise RunDirError(f"cannot resume {ckpt_path}: its config is not valid for this version of "
+                                  f"laqbl_rl ({e}); train a new run (logger.exp_name=<new name>, or "
+                                  "logger.overwrite=true)") from None
+            if diffs:
+                raise RunDirError(_mismatch(ckpt_path, diffs))
+        else:
+            aside = (f"resume=true, but the run has no checkpoint ({', '.join(found)} only: killed before its "
+                     "first one), so it is started over")
+    # -- prepare the folder ----------------------------------------------------------------------------
+    if aside is not None:
+        dest = _aside_path(run_dir)
+        os.rename(run_dir, dest)
+        print(f"[laqbl_rl] {aside}: moved the old {run_dir} aside to {dest}", flush=True)
+    elif run_dir.exists():
+        stale = remove_stale_temp_files(run_dir)
+        if stale:
+            print(f"[laqbl_rl] removed {len(stale)} temp file(s) left by an interrupted save in {run_dir}: "
+                  + ", ".join(str(p.relative_to(run_dir)) for p in stale), flush=True)
+    frames, updates = (state["frames"], state["updates"]) if state is not None else (0, 0)
+    if state is not None and cfg.logger.backend == "csv":
+        truncate_csv_logs(run_dir, frames)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    logger = make_logger(cfg, run_dir)
+    write_config(cfg, run_dir)
+    return RunFolder(frames, updates, state, run_dir, ckpt_path, logger)
+
+
+def write_config(cfg: TrainConfig, run_dir: Path) -> None:
+    """Every hyperparameter of the run, next to its logs (``config.json``)."""
+    Path(run_dir).mkdir(parents=True, exist_ok=True)
+    (Path(run_dir) / "config.json").write_text(json.dumps(to_dict(cfg), indent=2))

@@ -1,0 +1,68 @@
+"""The objective check (issue 8; README, "The objective check"): the training recipe's default config must
+reward the paper's reactive behaviour, or no training can find it.
+
+The discounted value from the episode start of the scripted policies (laqbl_rl.objective), under the
+discount of ``recipes/config_grid.yaml``, on the same episodes for every policy (common random numbers):
+
+* p_expert 0.5 (the paper's Fig. 3(b) / Table I): ``reactive`` beats ``through`` and ``avoid`` by >= 5%;
+* Beginner only (p_expert 0): after a 0.5/0.5 reading at the ab cell, switching to the other disjunct
+  (``reactive``) beats continuing through by >= 5%. ``avoid`` is best there by design (it never spends
+  the steps to the ab cell), which the test records too.
+
+A negative control shows that the check can fail: the previous default (gamma 0.94 per env step) ties
+through and reactive.
+"""
+
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+
+from laqbl_rl.objective import objective_table
+from laqbl_rl.training import from_dict
+
+RECIPE = Path(__file__).resolve().parent.parent / "recipes" / "config_grid.yaml"
+EPISODES = 300
+OLD = (0.94, "per_step")  # the default before issue 8
+MARGIN = 1.05
+
+
+def _recipe_default():
+    data = OmegaConf.to_container(OmegaConf.load(RECIPE), resolve=False)
+    data.pop("hydra", None)
+    return from_dict(data)
+
+
+@pytest.fixture(scope="module")
+def recipe():
+    return _recipe_default()
+
+
+@pytest.fixture(scope="module")
+def tables(recipe):
+    """{p_expert: {policy: {discount: value}}}, one rollout per policy and detector setting."""
+    default = (recipe.loss.gamma, recipe.loss.discount)
+    return {p: objective_table([default, OLD], EPISODES, seed=4242, p_expert=p, query_failure_prob=0.0,
+                               bonus=recipe.env.bonus) for p in (recipe.env.p_expert, 0.0)}
+
+
+def _values(tables, p_expert, discount):
+    return {name: row[discount] for name, row in tables[p_expert].items()}
+
+
+def test_reactive_is_worth_clearly_more_with_the_default_discount(recipe, tables):
+    assert recipe.env.p_expert == 0.5
+    v = _values(tables, 0.5, (recipe.loss.gamma, recipe.loss.discount))
+    assert v["reactive"] >= MARGIN * v["through"], v
+    assert v["reactive"] >= MARGIN * v["avoid"], v
+
+
+def test_after_a_beginner_reading_switching_beats_continuing(recipe, tables):
+    v = _values(tables, 0.0, (recipe.loss.gamma, recipe.loss.discount))
+    assert v["reactive"] >= MARGIN * v["through"], v
+    assert v["avoid"] >= v["reactive"], v  # by design: with a Beginner only, never visiting ab is best
+
+
+def test_the_check_fails_for_the_old_per_step_discount(tables):
+    v = _values(tables, 0.5, OLD)
+    assert v["reactive"] < MARGIN * v["through"], v
