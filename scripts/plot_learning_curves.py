@@ -45,14 +45,21 @@ def main() -> None:
     p.add_argument("--smooth", type=int, default=20, help="moving average over this many updates")
     args = p.parse_args()
     panels = [("return_mean", "episode return (RT)"), ("train/reactivity_accuracy", "reactivity accuracy (RCT)"),
-              ("train/query_rate", "query rate on query steps")]
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4))
+              ("train/reactivity", "reactivity (through the uncertain disjunct)"),
+              ("train/expert/through_after_ab", "Expert: through after the ab query"),
+              ("train/beginner/switched_after_ab", "Beginner: switched after the ab query"),
+              ("train/end/wrong_branch", "ended on a branch the truth did not take"),
+              ("action/entropy", "action policy entropy (nats)"), ("query/entropy", "query policy entropy (nats)")]
+    cols = 4
+    rows = (len(panels) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows))
+    axes = axes.reshape(-1)
     for ax, (name, title) in zip(axes, panels):
         for run in args.runs:
             xs, ys = read(run, name)
             if xs:
-                ax.plot([x / 1e6 for x in xs], smooth(ys, args.smooth), label=run.name)
-        ax.set_title(title)
+                ax.plot([x / 1e6 for x in xs], smooth(ys, args.smooth), label=f"{run.parent.name}/{run.name}")
+        ax.set_title(title, fontsize=9)
         ax.set_xlabel("frames (millions)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)

@@ -3,9 +3,10 @@
 For ``--tasks`` tasks of the grid space, the belief right after a query at the ab cell is built twice with
 the project's own belief update (Eq. 2): with an Expert reading (O(a) = 0.95, O(b) = 0.05, or the
 reverse) and with a Beginner one (0.5 / 0.5). Both beliefs have the same two support formulas; only the
-weights differ. The checkpoint's action-policy embedding E^a maps each to e_b; a logistic-regression probe
-is fitted on the e_b of half of the tasks and tested on the other half. Chance is 50%. The same probe on
-an untrained embedding (same architecture, seed 0) is the baseline.
+weights differ. The checkpoint's action-policy embedding E^a maps each to e_b; a probe (logistic regression,
+and a one-hidden-layer MLP) is fitted on the e_b of half of the tasks and tested on the other half: Expert
+vs Beginner, and, among the Expert beliefs, which branch (a or b) the reading favoured. Chance is 50%.
+The same probes on an untrained embedding (same architecture, seed 0) are the baseline.
 
     .venv/bin/python scripts/probe_belief_embedding.py [--checkpoint runs/.../checkpoint.pt] [--tasks 2000]
 """
@@ -33,7 +34,7 @@ def beliefs(n: int, seed: int, k: int = 8, max_nodes: int = 64):
     sampler = GridTaskSampler(depth="2-4", others=PROPS[2:])
     enc = FormulaGraphEncoder(PROPS, max_nodes=max_nodes)
     a, b = frozenset("a"), frozenset("b")
-    rows, labels = [], []
+    rows, labels, favours_a = [], [], []
     for _ in range(n):
         task = sampler(rng)
         hi = rng.random() < 0.5  # which of a / b the Expert favours
@@ -43,6 +44,7 @@ def beliefs(n: int, seed: int, k: int = 8, max_nodes: int = 64):
             bel.update(ev)
             rows.append(sorted(bel.formulas().items(), key=lambda t: (-t[1], str(t[0])))[:k])
             labels.append(expert)
+            favours_a.append(int(hi))
     m = len(rows)
     tok = torch.zeros(m, k, max_nodes, dtype=torch.int16)
     par = torch.full((m, k, max_nodes), -1, dtype=torch.int16)
@@ -53,7 +55,7 @@ def beliefs(n: int, seed: int, k: int = 8, max_nodes: int = 64):
         for s, (f, p) in enumerate(items):
             enc.encode_into(f, tok[i, s], par[i, s], edg[i, s])
             w[i, s], mask[i, s] = p, True
-    return tok, par, edg, w, mask, torch.tensor(labels)
+    return tok, par, edg, w, mask, torch.tensor(labels), torch.tensor(favours_a)
 
 
 def probe(e: torch.Tensor, y: torch.Tensor, steps: int = 500, hidden: int = 0) -> float:
@@ -95,8 +97,10 @@ def main() -> None:
     out = {}
     with torch.no_grad():
         e_untrained = untrained(*data[:5])
+    ex = data[5] == 1  # the Expert beliefs: which branch does it favour (0.95/0.05 vs 0.05/0.95)?
     out["untrained_linear"] = probe(e_untrained, data[5])
     out["untrained_mlp"] = probe(e_untrained, data[5], 1000, 64)
+    out["untrained_which_branch_mlp"] = probe(e_untrained[ex], data[6][ex], 1000, 64)
     if args.checkpoint:
         from laqbl_rl.training.checkpoint import load_checkpoint
 
@@ -110,6 +114,7 @@ def main() -> None:
             e_trained = emb(*data[:5])
         out["trained_linear"] = probe(e_trained, data[5])
         out["trained_mlp"] = probe(e_trained, data[5], 1000, 64)
+        out["trained_which_branch_mlp"] = probe(e_trained[ex], data[6][ex], 1000, 64)
         out["frames"] = state["frames"]
     print(json.dumps({"tasks": args.tasks, "probe_accuracy": out}))
 

@@ -4,8 +4,8 @@ training run of ``ours`` raises the return well above the random policy's.
 The rung is ``recipes/experiment/ladder_one_task.yaml`` with the query failure of the Table I
 setting switched on (0.1) and advantage normalisation as in the paper configs: a random query policy then ends
 most episodes early with nothing, so what the agent gains in a few tens of thousands of frames (stop
-querying empty cells, walk to the task's cells) shows in the return. The full rung (no query failure, 300k frames, the reactive choice) is a background run:
-README, "The ladder".
+querying empty cells, walk to the task's cells) shows in the return. The full rung (no query failure,
+300k frames, the reactive choice) is a background run: README, "Experiment configs and the ladder".
 """
 
 import csv

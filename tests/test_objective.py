@@ -66,3 +66,21 @@ def test_after_a_beginner_reading_switching_beats_continuing(recipe, tables):
 def test_the_check_fails_for_the_old_per_step_discount(tables):
     v = _values(tables, 0.5, OLD)
     assert v["reactive"] < MARGIN * v["through"], v
+
+
+def test_evaluate_reports_the_discounted_return(capsys):
+    """``python -m laqbl_rl.evaluate --gamma G --discount C`` adds discounted_return_mean next to the
+    undiscounted return; per decision discounts less than per env step (half as many exponents)."""
+    import json
+
+    from laqbl_rl.evaluate import main
+
+    out = {}
+    for clock in ("per_step", "per_decision"):
+        assert main(["--policy", "scripted:avoid", "--episodes", "20", "--num-envs", "20", "--seed", "3",
+                     "--query-failure-prob", "0", "--gamma", "0.9", "--discount", clock, "--json"]) == 0
+        out[clock] = json.loads(capsys.readouterr().out)
+    for clock, r in out.items():
+        assert r["gamma"] == 0.9 and r["discount"] == clock
+        assert 0 < r["discounted_return_mean"] < r["return_mean"] == 1.0  # avoid always succeeds, r = 1
+    assert out["per_step"]["discounted_return_mean"] < out["per_decision"]["discounted_return_mean"]

@@ -515,3 +515,82 @@ def test_config_bad_task_sampler_or_depth_names_the_keys():
         from_dict({"env": {"depth": "9"}})
     with pytest.raises(ConfigError, match=r"env\.task_sampler='nosuch'.*unknown task sampler"):
         from_dict({"env": {"task_sampler": "nosuch"}})
+
+
+# -- the async collector (issue 9): both cores, at most one update of policy lag --------------------------
+
+
+def _behaviour_update(models_probe, snapshots, rows) -> list[int]:
+    """Indices of the weight snapshots whose log-probs of the logged actions equal the logged ones."""
+    out = []
+    for j, sd in enumerate(snapshots):
+        models_probe.load_state_dict(sd)
+        with torch.no_grad():
+            pol = models_probe.policies["action"]
+            td = pol.module[0](rows.clone())
+            lp = pol.get_policy_head().get_dist(td).log_prob(rows.get("action"))
+        if torch.allclose(lp, rows.get("action_log_prob"), atol=1e-5):
+            out.append(j)
+    return out
+
+
+def test_async_collector_lags_at_most_one_update(tmp_path):
+    """Every logged action of batch k was drawn by the weights after update k-2 or k-1 (the worker switches
+    to new weights within the batch it is collecting): what README and trainer.make_collector state."""
+    import copy
+
+    from laqbl_rl.training import trainer as tm
+
+    cfg = from_dict({"env": {"num_envs": 4}, "optim": {"lr": 0.01},
+                     "collector": {"frames_per_batch": 256, "total_frames": 256 * 4, "async_collection": True},
+                     "loss": {"epochs": 1, "minibatch_size": 64},
+                     "logger": {"log_dir": str(tmp_path), "progress_bar": False}})
+    env = tm.make_env_for(cfg, 4, 0, map_seed=0)
+    models = tm.build_models(cfg, env)
+    learners = tm._make_learners(cfg, models)
+    collector = tm.make_collector(cfg, env, models.policy, 256 * 4, seed=0)
+    snapshots, probe = [copy.deepcopy(models.state_dict())], copy.deepcopy(models)
+    try:
+        for k, batch in enumerate(collector):
+            moves = batch[batch.get("phase") == 0]
+            used = set()
+            for t in range(batch.shape[1]):  # each step's actions come from one snapshot
+                step = batch[:, t]
+                rows = step[step.get("phase") == 0]
+                if rows.numel():
+                    match = _behaviour_update(probe, snapshots, rows)
+                    assert match, f"batch {k}, step {t}: no weights of updates 0..{k} drew these actions"
+                    used.add(max(match))
+            assert moves.numel() and used <= {max(k - 2, 0) + i for i in range(3)} and min(used) >= k - 2, used
+            tm.ppo_step(batch, learners, cfg)
+            collector.update_policy_weights_()
+            snapshots.append(copy.deepcopy(models.state_dict()))
+    finally:
+        collector.shutdown()
+    # the weights did change between updates (otherwise the check above proves nothing)
+    w0, w1 = (s["policies.action.module.1.module.0.module.0.weight"] for s in (snapshots[0], snapshots[-1]))
+    assert not torch.allclose(w0, w1)
+
+
+def test_checkpoint_of_another_model_layout_gets_a_clear_error(tmp_path):
+    from laqbl_rl.training import trainer as tm
+    from laqbl_rl.training.checkpoint import CheckpointError, load_models
+
+    cfg = from_dict({"env": {"num_envs": 2}, "logger": {"log_dir": str(tmp_path)}})
+    models = tm.build_models(cfg, tm.make_env_for(cfg, 2, 0))
+    old = {"models": {f"action_actor.module.0.module.trunk.{k}": v for k, v in models.state_dict().items()}}
+    with pytest.raises(CheckpointError, match="model layout"):
+        load_models(models, old, "old.pt")
+
+
+def test_ppo_loss_without_advantages_is_an_error(tmp_path):
+    """ClipPPOLoss would run its own per-step GAE on a minibatch without <key>_advantage: ours refuses."""
+    from laqbl_rl.training import trainer as tm
+
+    cfg = from_dict({"env": {"num_envs": 2}, "logger": {"log_dir": str(tmp_path)}})
+    env = tm.make_env_for(cfg, 2, 0)
+    models = tm.build_models(cfg, env)
+    ln = tm._make_learners(cfg, models)[0]
+    td = env.rollout(4, models.policy)
+    with pytest.raises(RuntimeError, match="action_advantage"):
+        ln.loss(ln.trunk(td.reshape(-1)))

@@ -954,3 +954,16 @@ def test_max_nodes_is_checked_against_the_task_sampler():
     # progression grows until chains: 79 nodes for LTL2Action's Until_1_3_1_2, more than the default 64
     with pytest.raises(ValueError, match=r"UntilTaskSampler: its largest formula .* has 79 nodes"):
         make_grid_env(1, "ours", 0, task_sampler="Until_1_3_1_2")
+
+
+@pytest.mark.parametrize("method", ["ours", "ltl2action", "regular_query", "query_action"])
+def test_transforms_declare_every_key_they_write(method):
+    """What the stack adds to the base env's output is exactly covered by the transforms' out_keys."""
+    from laqbl_rl.envs import make_grid_env
+
+    env = make_grid_env(3, method, 0)
+    base_next = set(env.base_env.rand_step(env.base_env.reset()).get("next").keys())
+    td = env.rand_step(env.reset())
+    written = set(td.get("next").keys()) - base_next
+    declared = {k for t in env.transform for k in t.out_keys}
+    assert written <= declared, written - declared

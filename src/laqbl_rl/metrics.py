@@ -34,6 +34,7 @@ detector only):
 ``<kind>/through_after_ab``        of those, the share that ended by completing (in the belief) the
                                    uncertain disjunct: the agent continued through
 ``<kind>/switched_after_ab``       of those, the share that ended by completing another disjunct
+``<kind>/wrong_branch``            share of episodes that ended on a believed branch the truth did not take
 =================================  ==================================================================
 
 and how episodes end (shares of all episodes): ``end/truth_completed`` (psi_truth became true: reward),
@@ -185,6 +186,7 @@ class EpisodeMetrics:
                                                if ab else math.nan)
             out[f"{name}/switched_after_ab"] = (sum(done_ok(i) and not e["reactive"][i] for i in ab) / len(ab)
                                                 if ab else math.nan)
+            out[f"{name}/wrong_branch"] = sum(done_ok(i) and not e["success"][i] for i in rows) / len(rows)
         wrong = [i for i in range(n) if e["terminated"][i] and not e["failed"][i] and not e["success"][i]]
         out["end/truth_completed"] = sum(e["success"]) / n
         out["end/wrong_branch"] = len(wrong) / n

@@ -117,6 +117,18 @@ class _Learner:
     optim: torch.optim.Optimizer
 
 
+class AdvantageRequired:
+    """Stands in for ``ClipPPOLoss``'s value estimator, which the loss runs (a plain per-step GAE, wrong for
+    two actors taking turns) when a minibatch lacks ``<key>_advantage``: here that is an error."""
+
+    def __init__(self, key: str):
+        self.key = key
+
+    def __call__(self, *args, **kwargs):
+        raise RuntimeError(f"the minibatch has no {self.key}_advantage: compute the decision-point advantages "
+                           "(trainer._advantages) before the PPO loss; ClipPPOLoss's own GAE is not used here")
+
+
 def _make_learners(cfg: TrainConfig, models: AgentModels) -> list[_Learner]:
     out = []
     for key, phase in models.phases.items():
@@ -127,6 +139,7 @@ def _make_learners(cfg: TrainConfig, models: AgentModels) -> list[_Learner]:
                            normalize_advantage=cfg.loss.normalize_advantage)
         loss.set_keys(action=key, sample_log_prob=f"{key}_log_prob", value=f"{key}_value",
                       advantage=f"{key}_advantage", value_target=f"{key}_value_target")
+        loss.value_estimator = AdvantageRequired(key)  # never ClipPPOLoss's own GAE
         params = list({id(p): p for p in (*policy.parameters(), *loss.parameters())}.values())
         # fused: one kernel for all parameters (CPU and CUDA), the same maths as the default loop
         optim = torch.optim.Adam(params, lr=cfg.optim.lr, eps=cfg.optim.eps, fused=True)
@@ -165,8 +178,6 @@ def ppo_step(batch, learners: list[_Learner], cfg: TrainConfig) -> dict[str, dic
     out = {}
     for ln in learners:
         data = batch[_advantages(batch, ln, cfg)]  # this actor's own, complete decisions
-        if f"{ln.key}_advantage" not in data.keys():  # ClipPPOLoss would silently run its own GAE
-            raise RuntimeError(f"{ln.key}_advantage missing from the batch: advantages must be computed first")
         sums, count = dict.fromkeys(_TERMS + ("grad_norm",), 0.0), 0
         adv = data.get(f"{ln.key}_advantage")  # its scale against the entropy bonus: README, "Training"
         stats = {"advantage_std": float(adv.std()) if adv.numel() > 1 else 0.0,

@@ -5,12 +5,23 @@ from __future__ import annotations
 import torch
 
 
-def reset_mask(tensordict, batch: int) -> torch.Tensor:
-    """Which envs a ``_reset`` call resets: the ``_reset`` entry (any shape [B, ...]) or all of them."""
-    r = None if tensordict is None else tensordict.get("_reset", None)
+def reset_mask(tensordict, batch: int, transform=None) -> torch.Tensor:
+    """Which envs a ``_reset`` call resets (bool [B]): the parent env's reset entry (its ``reset_keys``,
+    as TorchRL's ``InitTracker`` reads them; ``"_reset"`` for a transform on no env), any shape [B, ...],
+    or all of them when there is none (a full reset)."""
+    keys = ["_reset"]
+    parent = None if transform is None else transform.parent
+    if parent is not None:
+        keys = list(parent.reset_keys) or keys
+    r = None
+    if tensordict is not None:
+        for key in keys:
+            r = tensordict.get(key, None)
+            if r is not None:
+                break
     if r is None:
         return torch.ones(batch, dtype=torch.bool)
-    return r.reshape(batch, -1).any(-1)
+    return r.reshape(batch, -1).any(-1).cpu()
 
 
 #: the order of the transforms in a stack, which the errors of the checks below name

@@ -80,7 +80,11 @@ class BeliefProgression(Transform):
     def __init__(self, propositions: Sequence[str], task_sampler: TaskSampler | None = None, bonus: float = 0.4,
                  max_support: int = DEFAULT_MAX_SUPPORT, max_nodes: int = 64, most_likely: bool = False,
                  seed: int | None = None):
-        super().__init__(in_keys=[keys.EVIDENCE, keys.LABELS], out_keys=[keys.BELIEF_WEIGHTS])
+        # every key it writes (the module docstring's table), as TorchRL transforms declare them
+        super().__init__(in_keys=[keys.EVIDENCE, keys.LABELS],
+                         out_keys=[keys.BELIEF_TOKENS, keys.BELIEF_PARENTS, keys.BELIEF_EDGE_TYPES, keys.BELIEF_WEIGHTS,
+                                   keys.BELIEF_MASK, keys.PRUNED_MASS, *_BOOL_OUT, keys.COMPLETED_WEIGHT,
+                                   keys.REWARD, keys.TERMINATED, keys.DONE])
         if max_support < 1:
             raise ValueError(f"max_support (K) must be >= 1, got {max_support}")
         self.propositions = tuple(propositions)
@@ -151,7 +155,7 @@ class BeliefProgression(Transform):
         b = tensordict_reset.batch_size[0]
         if len(self.episodes) != b:
             self._allocate(b)
-        mask = reset_mask(tensordict, b)
+        mask = reset_mask(tensordict, b, self)
         for i in mask.nonzero().squeeze(-1).tolist():
             task = self.task_sampler(self.rng)
             self.encoder.vocabulary.check(task.formula)

@@ -113,7 +113,7 @@ class EventDetector(Transform):
     def _reset(self, tensordict, tensordict_reset):
         labels = tensordict_reset.get(keys.LABELS)
         b = labels.shape[0]
-        mask = reset_mask(tensordict, b)
+        mask = reset_mask(tensordict, b, self)
         if self.confidence is None or self.confidence.shape[0] != b:
             self.confidence, self.detector_kind = self._draw(b)
         elif mask.any():

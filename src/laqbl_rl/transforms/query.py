@@ -56,7 +56,9 @@ class _QueryBase(Transform):
 
     def __init__(self, *, n_moves: int | None, noop_action: int | None, query_failure_prob: float,
                  seed: int | None):
-        super().__init__(in_keys=[keys.DETECTOR_OUTPUT, keys.LABELS], out_keys=[keys.EVIDENCE, keys.QUERIED])
+        super().__init__(in_keys=[keys.DETECTOR_OUTPUT, keys.LABELS],
+                         out_keys=[keys.EVIDENCE, keys.QUERIED, keys.QUERY_FAILED, *_COUNTERS, keys.TERMINATED,
+                                   keys.DONE])
         q = float(query_failure_prob)
         if not 0.0 <= q <= 1.0:
             raise ValueError(f"query_failure_prob must be in [0, 1], got {query_failure_prob}")
@@ -207,6 +209,7 @@ class QueryTurns(_QueryBase):
         super().__init__(n_moves=n_moves, noop_action=noop_action, query_failure_prob=query_failure_prob,
                          seed=seed)
         self.query_policy = query_policy
+        self.out_keys = [*self.out_keys, keys.PHASE]
 
     def _inv_call(self, tensordict):
         return self._replace_action(tensordict, tensordict.get(keys.PHASE) == QUERY_PHASE)
