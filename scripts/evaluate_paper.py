@@ -77,7 +77,7 @@ def main() -> int:
         groups[(setting, row["method"], row["depth"])].append(row)
     print("| setting | method | depth | seeds | frames | RT | RCT | reactivity |", file=sys.stderr)
     for (setting, method, depth), rs in sorted(groups.items()):
-        def ms(k):
+        def ms(k, rs=rs):
             v = [r[k] for r in rs]
             return f"{statistics.mean(v):.2f} +- {statistics.pstdev(v):.2f}" if len(v) > 1 else f"{v[0]:.3f}"
         print(f"| {setting} | {method} | {depth} | {len(rs)} | {rs[0]['frames']:,} | {ms('return_mean')} | "

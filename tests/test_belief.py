@@ -409,3 +409,13 @@ def test_state_is_plain_data():
     again = json.loads(json.dumps(state))
     ep = EpisodeBelief.from_state(again)
     assert math.isclose(sum(ep.belief.weights.values()), 1.0)
+
+
+def test_episode_step_rejects_a_bare_string_of_truths():
+    from laqbl_rl.belief import EMPTY, EpisodeBelief
+    from laqbl_rl.ltl import parse
+    from laqbl_rl.ltl.samplers import Task
+
+    ep = EpisodeBelief(Task(parse("F a | F b")))
+    with pytest.raises(TypeError, match="set of proposition names"):
+        ep.step([(EMPTY, 1.0)], "ab")

@@ -2,9 +2,9 @@
 
 Covers the progression rules of the module docstring on small formulas (constants, propositions, negated
 propositions, ``X``/``F``/``G``/``U``), the paper's worked example, the co-safe restriction
-(``CoSafeError``), memoisation, the accepted types of the ``true_props`` argument, ``progress_trace``,
-and a few results of ``simplify`` and ``implies``. Semantic (property-based) checks are in
-``test_ltl_semantics.py``.
+(``CoSafeError``), memoisation, the accepted types of the ``true_props`` argument (a bare string is a
+``TypeError``), ``progress_trace``, and a few results of ``simplify`` and ``implies``. Semantic
+(property-based) checks are in ``test_ltl_semantics.py``; deep and wide formulas in ``test_ltl_deep.py``.
 """
 
 from __future__ import annotations
@@ -153,6 +153,21 @@ def test_clear_caches_keeps_results():
 def test_progress_accepts_set_frozenset_list(make_sigma):
     assert progress(P("F(a & F b)"), make_sigma()) is P("F b")
     assert progress(P("a U b"), make_sigma()) is P("a U b")
+
+
+@pytest.mark.parametrize("sigma", ["ab", "a", "", b"a"])
+def test_progress_rejects_bare_string(sigma):
+    # a str is an iterable of its characters: progress(f, "ab") used to mean {"a", "b"} without a word
+    with pytest.raises(TypeError, match=r"set or frozenset of proposition names, e\.g\. \{'a'\}"):
+        progress(P("F a"), sigma)
+
+
+def test_progress_trace_rejects_bare_strings():
+    with pytest.raises(TypeError, match="sequence of sets of true propositions"):
+        progress_trace(P("F a"), "ab")
+    with pytest.raises(TypeError, match="progress_trace\\(\\) takes the set of true propositions"):
+        progress_trace(P("F (a & F b)"), [{"a"}, "b"])
+    assert progress_trace(P("F (a & F b)"), [{"a"}, ["b"]]) is TRUE  # any other iterable of names is fine
 
 
 def test_progress_sigma_types_agree():

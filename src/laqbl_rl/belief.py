@@ -198,6 +198,9 @@ class EpisodeBelief:
             changed = self.belief.update_most_likely(evidence, rng or random)
         else:
             changed = self.belief.update(evidence)
+        if isinstance(truth_props, (str, bytes)):
+            raise TypeError(f"truth_props must be a set of proposition names such as {{'a'}}, not the string "
+                            f"{truth_props!r} (a string would be read as the set of its letters)")
         sigma = truth_props if isinstance(truth_props, frozenset) else frozenset(truth_props)
         self.truth = progress(self.truth, sigma)
         self.truth_u = progress(self.truth_u, sigma)

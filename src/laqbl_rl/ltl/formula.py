@@ -90,24 +90,20 @@ class Formula:
             if not args:
                 object.__setattr__(f, "size", 1)
                 object.__setattr__(f, "props", frozenset((name,)) if op == "prop" else _NO_PROPS)
-            elif len(args) == 1:
+            elif len(args) == 1:  # shares its operand's set
                 object.__setattr__(f, "size", 1 + args[0].size)
-            else:
-                object.__setattr__(f, "size", 1 + args[0].size + args[1].size)
-            # ``props`` of a compound formula is computed when first read (``__getattr__``): building and
-            # printing a deep formula over many propositions never makes a set per node
+                object.__setattr__(f, "props", args[0].props)
+            else:  # shares an operand's set that holds the other's
+                x, y = args
+                object.__setattr__(f, "size", 1 + x.size + y.size)
+                px, py = x.props, y.props
+                object.__setattr__(f, "props", px if py <= px else py if px <= py else px | py)
             object.__setattr__(f, "_text", None)
             _TABLE[key] = f
         return f
 
     def __setattr__(self, key, value):
         raise AttributeError("Formula is immutable")
-
-    def __getattr__(self, key):
-        # only called when ordinary lookup fails, i.e. for a ``props`` slot not filled yet
-        if key == "props":
-            return _fill_props(self)
-        raise AttributeError(f"{type(self).__name__!r} object has no attribute {key!r}")
 
     # Structural equality is identity thanks to hash-consing; keep object's eq/hash.
     def __reduce__(self):
@@ -172,36 +168,6 @@ class Formula:
             f = stack.pop()
             yield f
             stack.extend(reversed(f.args))
-
-
-_PROPS_SLOT = Formula.__dict__["props"]
-
-
-def _fill_props(f: Formula) -> frozenset[str]:
-    """Compute and store ``props`` of ``f`` and of its subformulas that lack it (explicit stack). A
-    unary formula shares its operand's set, a binary one an operand's set that contains the other's."""
-    get = _PROPS_SLOT.__get__
-    stack = [f]
-    while stack:
-        g = stack[-1]
-        sets = []
-        todo = []
-        for a in g.args:
-            try:
-                sets.append(get(a))
-            except AttributeError:
-                todo.append(a)
-        if todo:
-            stack.extend(todo)
-            continue
-        stack.pop()
-        if len(sets) == 1:
-            props = sets[0]
-        else:
-            px, py = sets
-            props = px if py <= px else py if px <= py else px | py
-        object.__setattr__(g, "props", props)
-    return get(f)
 
 
 def _leaf_tuple(f: Formula):

@@ -22,6 +22,11 @@ syntactically implies (for ``|``) or is implied by (for ``&``) the other one, us
 
 Everything is memoised: a repeated progression is one dict lookup. The caches are bounded
 (:data:`CACHE_LIMIT` entries each) and are cleared wholesale when full.
+
+No depth limit: formulas of up to :data:`RECURSION_NODES` nodes go through plain recursive functions
+(bounded recursion, the fast path), larger ones through explicit-stack versions of the same rules with
+the same results, so formulas thousands of levels deep or wide progress without ``RecursionError``. The
+rules themselves can be quadratic in the size of such formulas (``implies`` along a long chain).
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ from .formula import FALSE, TRUE, Formula, always, conj, disj, eventually, neg, 
 
 __all__ = [
     "CACHE_LIMIT",
+    "RECURSION_NODES",
     "CoSafeError",
     "and_",
     "clear_caches",
@@ -206,7 +212,7 @@ def _implies_iterative(x: Formula, y: Formula) -> bool:
                 if answer is None:
                     if a.size + b.size <= RECURSION_NODES:
                         answer = implies(a, b)
-                    else:
+                    else:  # a new frame, started by the next send(None)
                         stack.append((key, steps))
                         key, steps = question, _implies_steps(a, b)
 
@@ -326,7 +332,9 @@ def _simplify_iterative(f: Formula) -> Formula:
 def progress(formula: Formula, true_props: AbstractSet[str] | Iterable[str] = frozenset()) -> Formula:
     """Progress ``formula`` through one step at which exactly ``true_props`` hold.
 
-    Raises :class:`CoSafeError` if progression has to negate something other than a proposition.
+    ``true_props`` is a set (or frozenset, or other iterable) of proposition names, e.g. ``{"a"}``; a
+    bare string raises ``TypeError`` (``"ab"`` is not read as ``{"a", "b"}``). Raises
+    :class:`CoSafeError` if progression has to negate something other than a proposition.
     """
     if isinstance(true_props, frozenset):
         sigma = true_props
@@ -443,5 +451,7 @@ def progress_trace(formula: Formula, trace: Iterable[AbstractSet[str]]) -> Formu
     for sigma in trace:
         if formula.is_constant:
             break
+        if isinstance(sigma, (str, bytes)):
+            raise _bare_string("progress_trace", sigma)
         formula = progress(formula, sigma)
     return formula

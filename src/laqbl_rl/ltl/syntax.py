@@ -13,6 +13,9 @@ So unary operators bind tightest, then ``U``, then ``&``, then ``|``: ``!a U b &
 (ASCII only) except the keywords ``true false X F G U`` (``True``/``False``, LTL2Action's spelling,
 also read as the constants); keywords and names must be separated by white space or
 parentheses (``Fa`` is the proposition ``Fa``, ``F a`` is *eventually a*).
+
+Parser and printer use explicit stacks, not recursion: any nesting depth and any number of operands
+parse and print, and ``parse(str(f)) is f`` for every formula.
 """
 
 from __future__ import annotations
