@@ -90,7 +90,8 @@ def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int):
     both cores. The worker receives the new weights through ``update_policy_weights_()`` after each
     update and switches to them within the batch it is collecting: a batch is collected by the weights
     of the update before the previous one and of the previous one (measured: tests/test_training.py),
-    at most one update behind; a step taken while the weights are being copied may see a mix of the two. PPO's ratio uses the log-probs logged with each action, so it stays the
+    at most one update behind; a step taken while the weights are being copied may see a mix of the two.
+    PPO's ratio uses the log-probs logged with each action, so it stays the
     ratio to the behaviour policy. ``false``: collection and update alternate in this process.
     """
     fpb = cfg.collector.frames_per_batch
