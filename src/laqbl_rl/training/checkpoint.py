@@ -147,8 +147,8 @@ def load_policy_for_eval(path, env_name: str | None, num_envs: int, seed: int, m
     """
     from tensordict.nn import InteractionType, set_interaction_type
 
+    from .build import build_models, make_env_for
     from .config import from_dict
-    from .trainer import build_models, make_env_for
 
     state = load_checkpoint(path)
     cfg = from_dict(state["config"])
