@@ -146,9 +146,11 @@ class BeliefProgression(Transform):
         self._pruned[i] = belief.pruned_mass
 
     def _write(self, td) -> None:
+        # the belief is kept on the CPU (Python-side state); its tensors go out on the data's device
+        device = td.get(keys.LABELS).device
         for k, v in self._belief_buffers.items():
-            td.set(k, v.clone())
-        td.set(keys.PRUNED_MASS, self._pruned.clone())
+            td.set(k, v.to(device, copy=True))
+        td.set(keys.PRUNED_MASS, self._pruned.to(device, copy=True))
 
     # -- TorchRL hooks -----------------------------------------------------------------------------
     def _reset(self, tensordict, tensordict_reset):
@@ -206,6 +208,7 @@ class BeliefProgression(Transform):
                     ended.append((i, out.reward, out.success, out.completed_uncertain, out.truth_uncertain,
                                   out.completed_weight))
         self._write(next_tensordict)
+        device = labels.device  # outputs on the data's device, as TorchRL's transforms do
         reward = torch.zeros(b, 1)
         term = torch.zeros(b, 1, dtype=torch.bool)
         flags = {k: torch.zeros(b, dtype=torch.bool) for k in _BOOL_OUT}
@@ -217,6 +220,8 @@ class BeliefProgression(Transform):
             for n, k in enumerate(_BOOL_OUT):  # SUCCESS, COMPLETED_UNCERTAIN, TRUTH_UNCERTAIN
                 flags[k][idx] = torch.tensor([e[2 + n] for e in ended])
             completed_weight[idx] = torch.tensor([e[5] for e in ended], dtype=torch.float32)
+        reward, term, completed_weight = reward.to(device), term.to(device), completed_weight.to(device)
+        flags = {k: v.to(device) for k, v in flags.items()}
         r = next_tensordict.get(keys.REWARD, None)
         next_tensordict.set(keys.REWARD, reward if r is None else r + reward)
         next_tensordict.set(keys.TERMINATED, next_tensordict.get(keys.TERMINATED) | term)
