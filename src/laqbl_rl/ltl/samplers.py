@@ -220,7 +220,24 @@ SECTION_VA_TASKS: tuple[tuple[str, str], ...] = (
 )
 
 
-class FixedTaskSampler:
+class _TaskChoice:
+    """A uniform choice among the fixed tuple ``self.tasks`` at every episode (what FixedTaskSampler and
+    TaskSubsetSampler share)."""
+
+    tasks: tuple[Task, ...]
+
+    def __call__(self, rng: random.Random) -> Task:
+        return rng.choice(self.tasks)
+
+    def count(self) -> int:
+        return len(set(t.formula for t in self.tasks))
+
+    def max_formula_size(self) -> int:
+        """Exact: :func:`max_progression_size` over the tasks (computed once)."""
+        return _cached_max_size(self, self.tasks)
+
+
+class FixedTaskSampler(_TaskChoice):
     """Uniform choice among fixed tasks.
 
     Args:
@@ -238,15 +255,6 @@ class FixedTaskSampler:
         if not self.tasks:
             raise ValueError("FixedTaskSampler needs at least one task")
 
-    def __call__(self, rng: random.Random) -> Task:
-        return rng.choice(self.tasks)
-
-    def count(self) -> int:
-        return len(set(t.formula for t in self.tasks))
-
-    def max_formula_size(self) -> int:
-        """Exact: :func:`max_progression_size` of the largest task (computed once)."""
-        return _cached_max_size(self, self.tasks)
 
 
 def _fixed_task(i: int, pair) -> Task:
@@ -283,7 +291,7 @@ def _cached_max_size(sampler, tasks: Sequence[Task]) -> int:
 FIG5_TASK: tuple[str, str] = ("F (a & F e) | F (b & F d) | F (l & F c)", "F (a & F e) | F (b & F d)")
 
 
-class TaskSubsetSampler:
+class TaskSubsetSampler(_TaskChoice):
     """``n`` tasks drawn once from ``base`` (with ``random.Random(seed)``, so the set is a function of
     ``n`` and ``seed``), then a uniform choice among them at every episode: the middle rungs of the
     learning ladder (README, "The ladder"), between one fixed task and the whole space."""
@@ -294,15 +302,6 @@ class TaskSubsetSampler:
         draw = random.Random(seed)
         self.tasks = tuple(base(draw) for _ in range(int(n)))
 
-    def __call__(self, rng: random.Random) -> Task:
-        return rng.choice(self.tasks)
-
-    def count(self) -> int:
-        return len(set(t.formula for t in self.tasks))
-
-    def max_formula_size(self) -> int:
-        """Exact: :func:`max_progression_size` over the ``n`` tasks (computed once)."""
-        return _cached_max_size(self, self.tasks)
 
 
 class UntilTaskSampler:

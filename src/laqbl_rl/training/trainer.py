@@ -13,7 +13,6 @@ import functools
 import math
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import torch
 from torch import nn
@@ -211,14 +210,6 @@ def train(cfg: TrainConfig) -> dict:
         if bar is not None:
             bar.close()
     return metrics_out
-
-
-def _write_config(cfg: TrainConfig, run_dir: Path) -> None:
-    """Every hyperparameter of the run, next to its logs (``config.json``)."""
-    import json
-
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.json").write_text(json.dumps(to_dict(cfg), indent=2))
 
 
 def _progress(cfg: TrainConfig, frames: int):
