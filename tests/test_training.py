@@ -536,9 +536,9 @@ def _behaviour_update(models_probe, snapshots, rows) -> list[int]:
 
 def test_async_collector_lags_at_most_one_update(tmp_path):
     """The logged actions of batch k were drawn by the weights after the updates on batches k-2 and k-1 (the
-    worker switches to new weights within the batch it is collecting), except at most a step or two drawn
-    while the weights were being copied (a mix of the two; PPO's ratio still uses the logged log-prob):
-    what README and trainer.make_collector state."""
+    worker switches to new weights within the batch it is collecting), every step by one complete snapshot:
+    the atomic weight sync never lets the worker see the optimizer's in-place steps (a version between two
+    snapshots) or a half-copied update. What README and trainer.make_collector state."""
     import copy
 
     from laqbl_rl.training import trainer as tm
@@ -555,15 +555,14 @@ def test_async_collector_lags_at_most_one_update(tmp_path):
     try:
         for k, batch in enumerate(collector):
             moves = batch[batch.get("phase") == 0]
-            used, torn = set(), 0
-            for t in range(batch.shape[1]):  # each step's actions come from one snapshot ...
+            used = set()
+            for t in range(batch.shape[1]):  # each step's actions come from one complete snapshot
                 step = batch[:, t]
                 rows = step[step.get("phase") == 0]
                 if rows.numel():
                     match = _behaviour_update(probe, snapshots, rows)
-                    torn += not match  # ... but the step during which the weights are copied may see a mix
+                    assert match, f"batch {k} step {t}: drawn by no snapshot of the weights (a torn read)"
                     used.update(match[-1:])
-            assert torn <= 2, f"batch {k}: {torn} steps drawn by no snapshot of the weights"
             assert moves.numel() and used and min(used) >= k - 2 and max(used) <= k, used
             tm.ppo_step(batch, learners, cfg)
             collector.update_policy_weights_()
@@ -573,6 +572,42 @@ def test_async_collector_lags_at_most_one_update(tmp_path):
     # the weights did change between updates (otherwise the check above proves nothing)
     w0, w1 = (s["policies.action.module.1.module.0.module.0.weight"] for s in (snapshots[0], snapshots[-1]))
     assert not torch.allclose(w0, w1)
+
+
+def test_async_worker_sees_only_the_weights_it_was_sent(tmp_path):
+    """Weights changed in place on the learner side (what an optimizer step does) do not reach the
+    worker until ``update_policy_weights_()`` sends them: the atomic weight sync. With the in-place shared
+    weights of ``SharedMemWeightSyncScheme(atomic=False)`` the worker would draw with the changed weights
+    at once."""
+    import copy
+
+    from laqbl_rl.training import trainer as tm
+
+    cfg = from_dict({"env": {"num_envs": 4},
+                     "collector": {"frames_per_batch": 128, "total_frames": 128 * 8, "async_collection": True},
+                     "logger": {"log_dir": str(tmp_path), "progress_bar": False}})
+    env = tm.make_env_for(cfg, 4, 0, map_seed=0)
+    models = tm.build_models(cfg, env)
+    collector = tm.make_collector(cfg, env, models.policy, 128 * 8, seed=0)
+    probe = copy.deepcopy(models)
+    sent = copy.deepcopy(models.state_dict())
+    try:
+        it = iter(collector)
+        next(it)
+        with torch.no_grad():  # an in-place change, not sent
+            for p in models.policies["action"].parameters():
+                p.mul_(-3.0).add_(0.5)
+        changed = copy.deepcopy(models.state_dict())
+        next(it)  # possibly started before the change: skip it
+        batch = next(it)
+        rows = batch[batch.get("phase") == 0]
+        assert _behaviour_update(probe, [sent, changed], rows) == [0]
+        collector.update_policy_weights_()
+        next(it)  # the batch during which the new weights arrive
+        rows = (b := next(it))[b.get("phase") == 0]
+        assert _behaviour_update(probe, [sent, changed], rows) == [1]
+    finally:
+        collector.shutdown()
 
 
 def test_checkpoint_of_another_model_layout_gets_a_clear_error(tmp_path):

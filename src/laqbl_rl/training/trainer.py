@@ -18,6 +18,7 @@ import torch
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.objectives import ClipPPOLoss
+from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from .. import keys
 from ..methods import QUERY_PHASE
@@ -37,12 +38,13 @@ def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int):
 
     ``collector.async_collection=true`` (default): one worker process steps its own copy of the env stack
     (built there from ``cfg``) while this process runs the PPO update, so collection and the update use
-    both cores. The worker receives the new weights through ``update_policy_weights_()`` after each
-    update and switches to them within the batch it is collecting: a batch is collected by the weights
-    of the update before the previous one and of the previous one (measured: tests/test_training.py),
-    at most one update behind; a step taken while the weights are being copied may see a mix of the two.
-    PPO's ratio uses the log-probs logged with each action, so it stays the
-    ratio to the behaviour policy. ``false``: collection and update alternate in this process.
+    both cores. Weights travel by ``SharedMemWeightSyncScheme(atomic=True)``: the worker keeps a private
+    copy, so the optimizer's in-place steps never reach it mid-update; ``update_policy_weights_()`` after
+    each update stages the new weights and the worker swaps them in between two policy calls. A batch is
+    therefore collected by the weights of the update before the previous one and of the previous one
+    (measured step by step: tests/test_training.py), at most one update behind, and every step by one
+    complete version. PPO's ratio uses the log-probs logged with each action, so it stays the ratio to
+    the behaviour policy. ``false``: collection and update alternate in this process.
     """
     fpb = cfg.collector.frames_per_batch
     if not cfg.collector.async_collection:
@@ -52,6 +54,7 @@ def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int):
     make = functools.partial(make_env_for, cfg, cfg.env.num_envs, seed, map_seed=cfg.seed)
     return Collector([make], policy, num_collectors=1, sync=False, frames_per_batch=fpb,
                      total_frames=total_frames, auto_register_policy_transforms=False,
+                     weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},
                      num_threads=cfg.threads, num_sub_threads=cfg.threads)
 
 
