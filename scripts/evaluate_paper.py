@@ -20,35 +20,7 @@ from pathlib import Path
 
 import torch
 
-from laqbl_rl.evaluate import evaluate
-from laqbl_rl.training.checkpoint import load_policy_for_eval
-
-KEYS = ("return_mean", "reactivity_accuracy", "reactivity", "success_rate", "empty_cell_visits_mean",
-        "query_failure_rate", "end/wrong_branch")
-
-
-def eval_run(run: Path, depth: str, episodes: int, seed: int) -> dict:
-    parts = {}
-    for name, p_expert in (("expert", 1.0), ("beginner", 0.0)):
-        env, policy, info = load_policy_for_eval(run / "checkpoint.pt", None, 50, seed, depth=depth,
-                                                 p_expert=p_expert)
-        parts[name] = evaluate(env, policy, episodes)
-        frames, config = info["frames"], info["config"]
-    row = {"run": str(run), "method": config["method"], "seed": config["seed"], "frames": frames, "depth": depth,
-           "query_failure_prob": config["env"]["query_failure_prob"], "episodes": 2 * episodes}
-    for k in KEYS:
-        vals = [parts[n].get(k) for n in parts]
-        row[k] = sum(vals) / 2 if all(isinstance(v, float) for v in vals) else None
-    # RT's std over all 1000 episodes from the two halves' means and stds
-    m = [parts[n]["return_mean"] for n in parts]
-    s = [parts[n]["return_std"] for n in parts]
-    row["return_std"] = (sum(si**2 + mi**2 for si, mi in zip(s, m)) / 2 - row["return_mean"] ** 2) ** 0.5
-    for n in parts:
-        for k in ("return_mean", "reactivity", "reactivity_accuracy"):
-            row[f"{n}/{k}"] = parts[n][k]
-        for k in ("queried_ab", "through_after_ab", "switched_after_ab", "wrong_branch"):
-            row[f"{n}/{k}"] = parts[n].get(f"{n}/{k}")
-    return row
+from laqbl_rl.paper_eval import eval_run  # the row per (run, depth): its docstring lists the keys
 
 
 def main() -> int:

@@ -17,6 +17,10 @@ Aggregates (keys of :meth:`EpisodeMetrics.summary`, README "Metrics" defines the
 ``queries_mean``           queries per episode
 ``empty_query_rate``       queries on empty cells / all queries
 ``query_failure_rate``     fraction of episodes ended by a query failure
+``qfr``                    the paper's QFR (Table I): query failures / queries made on cells with no
+                           event, both summed over all episodes; ``None`` when no query was made on an
+                           empty cell (a method or policy that never queries there); the totals are
+                           ``empty_queries`` and ``empty_query_failures``
 ``episode_length_mean``    env steps per episode (move and query steps)
 ``discounted_return_mean`` with ``gamma``: the return discounted from the episode start, on the clock of
                            ``discount`` (``per_decision``: gamma per decision of the action policy,
@@ -55,7 +59,7 @@ from .transforms.event_detector import BEGINNER, EXPERT
 __all__ = ["EpisodeMetrics"]
 
 _FIELDS = ("return", "discounted_return", "length", "success", "reactive", "kind", "failed", "terminated",
-           "queries", "empty_queries", "empty_visits", "ab_queries", "completed_weight")
+           "queries", "empty_queries", "empty_query_failures", "empty_visits", "ab_queries", "completed_weight")
 
 
 class EpisodeMetrics:
@@ -120,6 +124,8 @@ class EpisodeMetrics:
             e["terminated"] += g(keys.TERMINATED).tolist()
             e["queries"] += g(keys.QUERY_COUNT).tolist()
             e["empty_queries"] += g(keys.EMPTY_QUERY_COUNT).tolist()
+            # a query fails only on an empty cell (transforms.query), and ends the episode: 0 or 1 per episode
+            e["empty_query_failures"] += g(keys.QUERY_FAILED).long().tolist()
             e["empty_visits"] += g(keys.EMPTY_VISIT_COUNT).tolist()
             ab = nxt.get(keys.UNCERTAIN_QUERY_COUNT, None)
             e["ab_queries"] += [0] * idx.numel() if ab is None else ab.reshape(self.num_envs)[idx].tolist()
@@ -136,7 +142,7 @@ class EpisodeMetrics:
         for t in range(batch.shape[-1]):
             self.update(batch[..., t].get("next"), None if phase is None else phase[..., t] == MOVE_PHASE)
 
-    def summary(self) -> dict[str, float]:
+    def summary(self) -> dict[str, float | None]:
         e = self.episodes
         n = len(e["return"])
         if n == 0:
@@ -162,6 +168,9 @@ class EpisodeMetrics:
             "queries_mean": mean(e["queries"]),
             "empty_query_rate": (sum(e["empty_queries"]) / queries) if queries else 0.0,
             "query_failure_rate": mean(e["failed"]),
+            "empty_queries": sum(e["empty_queries"]),
+            "empty_query_failures": sum(e["empty_query_failures"]),
+            "qfr": (sum(e["empty_query_failures"]) / sum(e["empty_queries"])) if sum(e["empty_queries"]) else None,
             "episode_length_mean": mean(e["length"]),
         }
         if self.gamma is not None:
