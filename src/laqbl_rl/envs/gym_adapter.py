@@ -12,7 +12,11 @@ Action                ``ours``/``ltl2action``: ``Dict(action=Discrete(4), query=
 Reward                R_b + r~ at the step where the belief decides the task (see README, Semantics)
 Termination           belief decided, or a query failure; truncation at ``max_steps`` (200)
 Info                  ``success``, ``completed_uncertain``, ``query_failed``, ``detector_kind``
-Options               ``method`` and every keyword of :func:`~laqbl_rl.envs.make_grid_env`
+Options               ``method``, ``render_mode`` and every keyword of :func:`~laqbl_rl.envs.make_grid_env`
+Render                ``render_mode="rgb_array"``: uint8 ``[336, 336, 3]`` (48 px a cell): the map with each
+                      cell's proposition (letter and colour; the ab cells' true event small in their
+                      corner), the agent (a ring) and its trail this episode; ``"ansi"``: the same as text
+                      (``@`` the agent, ``*`` visited; :func:`laqbl_rl.render.ansi_grid`)
 ====================  ==================================================================================
 
 ``reset(seed=s)`` rebuilds the stack with seed ``s`` (map, episodes and detector draws follow it).
@@ -26,6 +30,7 @@ import torch
 from torchrl.envs.utils import step_mdp
 
 from .. import keys
+from ..render import ansi_grid, draw_grid
 
 __all__ = ["GridGymEnv"]
 
@@ -35,11 +40,15 @@ _INFO_KEYS = (keys.SUCCESS, keys.COMPLETED_UNCERTAIN, keys.QUERY_FAILED, keys.DE
 
 
 class GridGymEnv(gym.Env):
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
 
-    def __init__(self, method: str = "ours", seed: int = 0, **options):
+    def __init__(self, method: str = "ours", seed: int = 0, render_mode: str | None = None, **options):
         from . import make_grid_env
 
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}; choose one of {self.metadata['render_modes']} "
+                             "or None")
+        self.render_mode = render_mode
         self._make = lambda s: make_grid_env(1, method, s, **options)
         self._env = self._make(seed)
         self.method = method
@@ -53,6 +62,21 @@ class GridGymEnv(gym.Env):
         else:
             self.action_space = gym.spaces.Discrete(actions[keys.ACTION].n)
         self._td = None
+        self._trail = [self._agent()]
+
+    def _agent(self) -> tuple[int, int]:
+        return tuple(self._env.base_env.agent_pos[0].tolist())
+
+    def render(self):
+        """The map now (see the module docstring's Render row); ``None`` without a ``render_mode``."""
+        base = self._env.base_env
+        args = (base.event_map[0].numpy(), base.propositions, base.uncertain_groups, self._agent(), self._trail,
+                base.group_truth[0].tolist())
+        if self.render_mode == "rgb_array":
+            return draw_grid(*args)
+        if self.render_mode == "ansi":
+            return ansi_grid(*args)
+        return None
 
     @staticmethod
     def _space(s) -> gym.spaces.Space:
@@ -78,6 +102,7 @@ class GridGymEnv(gym.Env):
         if seed is not None:
             self._env = self._make(seed)
         self._td = self._env.reset()
+        self._trail = [self._agent()]
         return self._obs(self._td), {}
 
     def step(self, action):
@@ -96,4 +121,5 @@ class GridGymEnv(gym.Env):
         truncated = bool(nxt.get(keys.TRUNCATED).reshape(-1)[0])
         info = {k: nxt.get(k).reshape(-1)[0].item() for k in _INFO_KEYS}
         self._td = step_mdp(td)
+        self._trail.append(self._agent())
         return self._obs(nxt), reward, terminated, truncated, info

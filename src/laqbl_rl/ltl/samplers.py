@@ -26,6 +26,7 @@ __all__ = [
     "SECTION_VA_TASKS",
     "EventuallyTaskSampler",
     "FixedTaskSampler",
+    "FIG4_TASKS",
     "FIG5_TASK",
     "GridTaskSampler",
     "Task",
@@ -287,6 +288,10 @@ def _cached_max_size(sampler, tasks: Sequence[Task]) -> int:
     return size
 
 
+#: The six until tasks of the paper's Fig. 4 experiment (Section V.A): sampler id ``fig4`` (the same
+#: tasks as ``section_va``, named after the figure as ``fig5`` is).
+FIG4_TASKS: tuple[tuple[str, str], ...] = SECTION_VA_TASKS
+
 #: The paper's Fig. 5 task (the policy maps), with its uncertain disjunction: the ladder's first rung.
 FIG5_TASK: tuple[str, str] = ("F (a & F e) | F (b & F d) | F (l & F c)", "F (a & F e) | F (b & F d)")
 
@@ -392,8 +397,9 @@ class EventuallyTaskSampler:
 
 
 def make_sampler(spec: str, propositions: Sequence[str] = tuple("abcdefghijkl"), depth="2-4") -> TaskSampler:
-    """Build a sampler by id: ``grid`` (paper V.B, uses ``depth``), ``section_va``, ``fig5`` (the one task
-    of the paper's Fig. 5), ``grid_subset_<n>`` (``n`` fixed tasks of the grid space at ``depth``),
+    """Build a sampler by id: ``grid`` (paper V.B, uses ``depth``), ``section_va``, ``fig4`` (the same six
+    until tasks, for the paper's Fig. 4), ``fig5`` (the one task of the paper's Fig. 5), ``grid_subset_<n>``
+    (``n`` fixed tasks of the grid space at ``depth``),
     ``Until_1_3_1_2``, ``Eventually_1_5_1_4`` (LTL2Action's ids: min/max levels, min/max conjunctions)."""
     name, *args = spec.split("_")
     try:
@@ -402,6 +408,8 @@ def make_sampler(spec: str, propositions: Sequence[str] = tuple("abcdefghijkl"),
             return GridTaskSampler(depth=depth, others=others)
         if spec == "fig5":
             return FixedTaskSampler((FIG5_TASK,))
+        if spec == "fig4":  # the Fig. 4 experiment (Section V.A): its six until tasks
+            return FixedTaskSampler(FIG4_TASKS)
         if spec.startswith("grid_subset_") and spec[len("grid_subset_"):].isdigit():
             others = [p for p in propositions if p not in ("a", "b")]
             return TaskSubsetSampler(GridTaskSampler(depth=depth, others=others), int(spec[len("grid_subset_"):]))
@@ -414,6 +422,6 @@ def make_sampler(spec: str, propositions: Sequence[str] = tuple("abcdefghijkl"),
     except ValueError as e:
         raise ValueError(f"cannot build task sampler {spec!r}: {e}") from None
     raise ValueError(
-        f"unknown task sampler {spec!r}; known: 'grid', 'section_va', 'fig5', 'grid_subset_<n>', "
+        f"unknown task sampler {spec!r}; known: 'grid', 'section_va', 'fig4', 'fig5', 'grid_subset_<n>', "
         "'Until_a_b_c_d', 'Eventually_a_b_c_d'"
     )
