@@ -13,6 +13,7 @@ env:
   depth: "2-4"          # task depth (paper: 2-4 for training)
   task_sampler: grid     # grid (paper) | fig5 | grid_subset_<n> | section_va | Until_a_b_c_d (ltl.samplers)
   detector: expert_beginner
+  detector_checkpoint: ""  # detector=cnn only, which is the pipe's (recipes/config_pipe.yaml)
   p_expert: 0.5         # paper Fig. 3(b) / Table I
   p_high: 0.95
   p_low: 0.5

@@ -16,7 +16,8 @@ env:
   max_steps: 200        # episode length; move and query steps both count (paper)
   depth: "2-4"          # task depth (paper: the navigation task's space, with normal/abnormal as a/b)
   task_sampler: grid     # grid: the pipe's own task space (normal/abnormal as a/b); or a sampler id
-  detector: expert_beginner
+  detector: expert_beginner  # expert_beginner | accuracy | perfect | cnn (with env.detector_checkpoint)
+  detector_checkpoint: ""  # env.detector=cnn: the learned detector (docs/checkpoints/cnn_detector.pt)
   p_expert: 0.5         # paper Fig. 3(b) / Table I
   p_high: 0.95
   p_low: 0.5

@@ -37,8 +37,15 @@ class EnvOptions:
     #: the space) | section_va | Until_a_b_c_d | Eventually_a_b_c_d (ltl.samplers.make_sampler); the
     #: factories also take a TaskSampler
     task_sampler: str = "grid"
-    detector: str = "expert_beginner"  #: expert_beginner | accuracy | perfect (transforms.EventDetector)
-    p_expert: float = 0.5  #: probability that an episode's detector is the Expert (Fig. 3(b), Table I)
+    #: expert_beginner | accuracy | perfect (transforms.EventDetector) | cnn (pipe only: the learned camera
+    #: detector of detector_checkpoint, transforms.CNNDetector)
+    detector: str = "expert_beginner"
+    #: probability that an episode's detector is the Expert (Fig. 3(b), Table I); detector=cnn: that its
+    #: camera conditions are good (else poor)
+    p_expert: float = 0.5
+    #: detector=cnn: the learned detector's weights (scripts/train_cnn_detector.py; committed:
+    #: docs/checkpoints/cnn_detector.pt); read only with detector=cnn (so by the pipe alone)
+    detector_checkpoint: str = ""
     p_high: float = 0.95  #: the Expert's accuracy on the uncertain cell
     p_low: float = 0.5  #: the Beginner's
     query_failure_prob: float = 0.1  #: a query on an empty cell ends the episode with this probability

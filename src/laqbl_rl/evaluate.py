@@ -11,6 +11,10 @@ output lists the settings used, where they came from (``settings_from``) and whi
 
 Episodes are split evenly over ``--num-envs`` parallel envs (each runs its quota, so short episodes are
 not over-represented). Prints a table, or one JSON object with ``--json``.
+
+``--video PATH`` (``.gif``, or ``.mp4`` with imageio's ffmpeg plugin) records ``--video-episodes`` episodes
+of one env instead of the evaluation: the map (or the pipe's camera), the agent, its trail, the belief's
+branches and the queries (:mod:`laqbl_rl.render.video`); it prints those episodes' outcomes.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 
 import torch
@@ -112,7 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--map-seed", type=int, default=None, help="map of this training seed (default: --seed)")
     # env settings: None = the checkpoint's training config, else the env's default (the paper's setting)
     p.add_argument("--depth", default=None, help="task depth: 2-4 (training distribution) or 5 (OOD)")
-    p.add_argument("--detector", default=None, help="event detector: expert_beginner | accuracy | perfect")
+    p.add_argument("--detector", default=None,
+                   help="event detector: expert_beginner | accuracy | perfect | cnn (pipe, --detector-checkpoint)")
+    p.add_argument("--detector-checkpoint", default=None, help="--detector cnn: the learned detector's weights")
     p.add_argument("--p-expert", type=float, default=None)
     p.add_argument("--p-high", type=float, default=None)
     p.add_argument("--p-low", type=float, default=None)
@@ -128,6 +135,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="clock of the discount: per decision of the action policy (the training default) "
                         "or per env step")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--video", default=None, metavar="PATH",
+                   help="write --video-episodes episodes (one env) as a .gif or .mp4 instead of evaluating")
+    p.add_argument("--video-episodes", type=int, default=1, help="episodes in the --video (default 1)")
+    p.add_argument("--video-fps", type=float, default=4.0, help="frames (env steps) per second of the --video")
     return p
 
 
@@ -144,11 +155,23 @@ def main(argv=None) -> int:
     options = {k: v for k, v in dict(depth=args.depth, detector=args.detector, p_expert=args.p_expert,
                                      p_high=args.p_high, p_low=args.p_low, query_failure_prob=args.query_failure_prob,
                                      bonus=args.bonus, max_steps=args.max_steps, map_seed=args.map_seed,
-                                     render=args.render, num_workers=args.num_workers).items() if v is not None}
+                                     render=args.render, num_workers=args.num_workers,
+                                     detector_checkpoint=args.detector_checkpoint).items() if v is not None}
     if args.checkpoint is None and (args.env or "grid") != "pipe" and ("render" in options or "num_workers" in options):
         print("error: --render and --num-workers apply to --env pipe only", file=sys.stderr)
         return 2
     num_envs = min(args.num_envs, args.episodes)
+    if args.video is not None:  # the path and the writer are checked before any env is built
+        from .render import check_video_path
+
+        try:
+            check_video_path(args.video)
+            if args.video_episodes < 1 or args.video_fps <= 0:
+                raise ValueError("--video-episodes must be >= 1 and --video-fps > 0")
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        num_envs = 1
     try:
         if args.checkpoint is not None:
             from .training.checkpoint import load_policy_for_eval
@@ -172,7 +195,14 @@ def main(argv=None) -> int:
             else:
                 raise ValueError(f"unknown policy {args.policy!r}; use scripted:<name> or random")
             name = args.policy
-        summary = evaluate(env, policy, args.episodes, gamma=args.gamma, discount=args.discount)
+        if args.video is not None:
+            from .render import record_video
+
+            title = f"{method}: {os.path.basename(args.checkpoint) if args.checkpoint else args.policy}"
+            summary = record_video(env, policy, args.video, args.video_episodes, args.video_fps, title=title,
+                                   seed=args.seed)
+        else:
+            summary = evaluate(env, policy, args.episodes, gamma=args.gamma, discount=args.discount)
     except (ValueError, FileNotFoundError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -36,14 +36,18 @@ def resolve_sampler(task_sampler: TaskSampler | str | None, default: TaskSampler
 
 
 def stack_transforms(base_env: EnvBase, method: str | MethodSpec, seed: int, options: EnvOptions, *,
-                     task_sampler: TaskSampler) -> TransformedEnv:
+                     task_sampler: TaskSampler, detector: EventDetector | None = None) -> TransformedEnv:
     """Put a method's transforms (:class:`~laqbl_rl.methods.MethodSpec`) on a cell-grid env (its
     ``propositions``, ``uncertain_groups``, moves ``0..NUM_MOVES-1`` and ``STAY``), with the settings
-    ``options`` (used by the grid and pipe factories)."""
+    ``options`` (used by the grid and pipe factories); ``detector``: a detector transform built by the
+    caller (the pipe's ``cnn``) instead of ``EventDetector(kind=options.detector)``."""
     spec = method_spec(method)
-    detector_t = EventDetector(base_env.propositions, base_env.uncertain_groups, kind=options.detector,
-                               p_expert=options.p_expert, p_high=options.p_high, p_low=options.p_low,
-                               seed=seed * 7919 + 1)
+    if detector is None and options.detector == "cnn":
+        raise ValueError("detector='cnn' (the learned camera detector) classifies the pipe env's hand-camera "
+                         "images: use make_pipe_env(..., detector='cnn', detector_checkpoint=PATH)")
+    detector_t = detector if detector is not None else EventDetector(
+        base_env.propositions, base_env.uncertain_groups, kind=options.detector, p_expert=options.p_expert,
+        p_high=options.p_high, p_low=options.p_low, seed=seed * 7919 + 1)
     query_t = spec.query_transform(NUM_MOVES, STAY, options.query_failure_prob, seed=seed * 7919 + 2)
     belief_t = BeliefProgression(base_env.propositions, task_sampler, bonus=options.bonus,
                                  max_support=options.max_support, max_nodes=options.max_nodes,

@@ -145,7 +145,6 @@ def load_policy_for_eval(path, env_name: str | None, num_envs: int, seed: int, m
     seeds. Returns ``(env, policy, info)``; ``info["settings"]`` holds the settings used (with
     ``map_seed``) and ``info["overrides"]`` the keys that ``options`` set.
     """
-    from tensordict.nn import InteractionType, set_interaction_type
 
     from .build import build_models, make_env_for
     from .config import from_dict
@@ -170,11 +169,18 @@ def load_policy_for_eval(path, env_name: str | None, num_envs: int, seed: int, m
     models = build_models(cfg, env)
     load_models(models, state, path)
     models.eval()
-    policy_module = models.policy
+    info = {"frames": state["frames"], "config": state["config"], "method": cfg.method, "env": cfg.env.name,
+            "settings": settings, "overrides": overrides}
+    return env, sampling_policy(models.policy), info
+
+
+def sampling_policy(module):
+    """``module`` as an evaluation policy: actions sampled from the learned distributions (the paper's
+    stochastic policies), not their modes."""
+    from tensordict.nn import InteractionType, set_interaction_type
 
     def policy(td):
         with set_interaction_type(InteractionType.RANDOM):
-            return policy_module(td)
+            return module(td)
 
-    return env, policy, {"frames": state["frames"], "config": state["config"], "method": cfg.method,
-                         "env": cfg.env.name, "settings": settings, "overrides": overrides}
+    return policy

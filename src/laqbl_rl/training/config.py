@@ -131,6 +131,16 @@ class TrainConfig:
                               "the collector's worker process cannot start render processes of its own")
         if self.env.num_workers < 0:
             raise ConfigError(f"env.num_workers must be >= 0, got {self.env.num_workers}")
+        if self.env.detector == "cnn":  # the learned camera detector: its checkpoint is checked here, at the door
+            if self.env.name != "pipe":
+                raise ConfigError("env.detector=cnn (the learned camera detector) classifies the pipe's hand-camera "
+                                  "images: it needs env.name=pipe")
+            from ..envs.pipe_factory import cnn_detector
+
+            try:
+                cnn_detector(self.env.detector_checkpoint, self.env.p_expert, 0)
+            except (ValueError, FileNotFoundError) as e:
+                raise ConfigError(f"env.detector=cnn: {e}") from None
         if self.seed < 0:
             raise ConfigError(f"seed must be >= 0 (it seeds the map, the episodes and torch), got {self.seed}")
         for name, value in (("env.p_expert", self.env.p_expert), ("env.p_high", self.env.p_high),
