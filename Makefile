@@ -3,7 +3,7 @@ PY      := .venv/bin/python
 STAMP   := .venv/.installed
 ARGS    ?=
 
-.PHONY: setup test smoke lint bench train-grid evaluate-grid clean
+.PHONY: setup test smoke lint bench train-grid reproduce-grid evaluate-grid clean
 setup: $(STAMP)
 
 # (Re)installs only when pyproject.toml changed: the stamp is newer otherwise.
@@ -11,12 +11,13 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,pipe]'
+	$(PY) -m pip install --quiet -e '.[dev,pipe,report,figures,sweep,video,inspect]'
 	touch $(STAMP)
 
 ## tests, including the smoke trainings of every method (tests/test_smoke.py) and the pipe env's tests, which
-## render: so `test` installs the Vulkan driver first (setup-pipe), like train-pipe
-test: setup-pipe
+## render: so `test` installs the Vulkan driver first (setup-pipe), like train-pipe, and Chromium for the
+## inspection page's browser test (setup-inspect)
+test: setup-pipe setup-inspect
 	$(PY) -m pytest -q $(ARGS)
 
 ## a few thousand frames of each method: losses finite, metrics logged, checkpoint written
@@ -38,6 +39,11 @@ bench: setup-pipe
 ## the main job: full default training of LAQBL ("ours") on the grid; logs and checkpoint under runs/
 train-grid: setup
 	$(PY) recipes/train_grid.py $(ARGS)
+
+## the paper's grid study (README "Reproducing the paper"): every (setting, method, seed) of recipes/sweep_grid.yaml
+## trained and evaluated by Ray Tune, then the report; resumable. ARGS="seeds=[0,1] total_frames=100000" etc.
+reproduce-grid: setup
+	$(PY) recipes/reproduce_grid.py $(ARGS)
 
 clean:
 	rm -rf runs outputs .pytest_cache
@@ -63,3 +69,18 @@ bench-pipe: setup-pipe
 ## docs/pipe_mosaic.png: the hand camera's view of all 24 cells, gauge normal and abnormal
 pipe-mosaic: setup-pipe
 	$(PY) scripts/pipe_mosaic.py $(ARGS)
+
+# -- the inspection page: a human operator as the pipe scene's event detector (laqbl_rl.inspect) -----------------
+.PHONY: setup-inspect inspect
+
+## the [inspect] extra (also in `setup`; reinstalled here if a venv predates it) and, as root, Debian's chromium and
+## chromium-driver for tests/test_inspect.py's browser test (scripts/install_chromium.sh: a quick no-op when present)
+setup-inspect: setup
+	$(PY) -c "import fastapi, uvicorn, selenium, httpx" 2>/dev/null || $(PY) -m pip install --quiet -e '.[inspect]'
+	bash scripts/install_chromium.sh
+
+## the page for a pipe checkpoint on http://127.0.0.1:8000/ : make inspect CHECKPOINT=runs/pipe_ours_seed0/checkpoint.pt
+## (ARGS: --port, --host, --answer-timeout, --episodes, --step-delay, ...: python -m laqbl_rl.inspect --help)
+inspect: setup-pipe
+	@test -n "$(CHECKPOINT)" || { echo "usage: make inspect CHECKPOINT=<a pipe checkpoint.pt> [ARGS='--port 8001']"; exit 2; }
+	$(PY) -m laqbl_rl.inspect --checkpoint $(CHECKPOINT) $(ARGS)
