@@ -22,6 +22,7 @@ env:
   max_support: 8        # K
   max_nodes: 64         # N
   new_map_each_episode: false
+  random_start: false  # grid: exploring starts (a random empty start cell), beyond the paper
 
 collector:
   frames_per_batch: 2048  # 16 envs x 128 steps

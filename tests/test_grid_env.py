@@ -416,3 +416,27 @@ def test_bad_arguments_raise(kwargs, exc):
 def test_class_attributes():
     assert GridLTLEnv.propositions == tuple("abcdefghijkl")
     assert GridLTLEnv.uncertain_groups == (("a", "b"),)
+
+
+def test_random_start_draws_empty_cells_and_default_keeps_the_centre():
+    """random_start=True: every reset puts the agent on an empty cell of its map, on many different cells
+    (the labels at reset are all false); the default starts at the centre."""
+    from laqbl_rl.envs.grid import CENTRE, EMPTY, GRID_SIZE, GridLTLEnv
+
+    env = GridLTLEnv(num_envs=64, seed=3, random_start=True)
+    cells = set()
+    for _ in range(4):
+        td = env.reset()
+        cell = env._cell
+        flat = env.event_map.reshape(64, -1)
+        assert (flat.gather(1, cell.unsqueeze(1)) == EMPTY).all()
+        assert not td.get("labels").any()
+        agent = td.get("observation")[:, -1].reshape(64, -1)
+        assert torch.equal(agent.argmax(1), cell)
+        cells.update(cell.tolist())
+    assert len(cells) > 10
+    fixed = GridLTLEnv(num_envs=8, seed=3)
+    fixed.reset()
+    assert (fixed._cell == CENTRE * GRID_SIZE + CENTRE).all()
+    with pytest.raises(TypeError, match="random_start must be a bool"):
+        GridLTLEnv(num_envs=1, random_start="yes")

@@ -53,6 +53,9 @@ class EnvOptions:
     max_support: int = DEFAULT_MAX_SUPPORT  #: K, the belief's support cap
     max_nodes: int = 64  #: N, the node cap of a formula graph
     new_map_each_episode: bool = False  #: grid: a new map at every reset (the pipe layout is fixed)
+    #: grid: start each episode on a uniformly drawn empty cell instead of the centre (exploring starts, beyond
+    #: the paper: README "The ladder over seeds"); evaluation keeps the centre unless asked
+    random_start: bool = False
 
 
 @dataclass

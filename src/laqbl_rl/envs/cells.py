@@ -181,6 +181,11 @@ class CellGridEnv(EnvBase):
         """The observation of every env, [B, ...]."""
         raise NotImplementedError
 
+    def _start_cells(self) -> torch.Tensor:
+        """int64 [B]: where each env would start an episode now (reset uses the restarted rows' entries);
+        default ``_start_cell`` for all."""
+        return torch.full((self.num_envs,), self._start_cell, dtype=torch.int64, device=self.device)
+
     def _refresh(self, rows: torch.Tensor) -> None:
         """After the envs ``rows`` (bool [B]) moved or reset, before the observation is read."""
 
@@ -207,7 +212,7 @@ class CellGridEnv(EnvBase):
             cell_labels = self._cell_labels.clone()
             cell_labels[rows] = self._cell_labels_of(self.event_map[rows], truth[rows])
             self._cell_labels = cell_labels
-            self._cell = torch.where(rows, self._start_cell, self._cell)
+            self._cell = torch.where(rows, self._start_cells(), self._cell)
             self._step_count = torch.where(rows.unsqueeze(1), 0, self._step_count)
             self._refresh(rows)
         return self._cell_tensordict(self._observation())

@@ -72,7 +72,8 @@ def make_grid_env(num_envs: int = 1, method: str = "ours", seed: int = 0, *, map
     spec = method_spec(method)
     opts = env_options(EnvOptions, options, "make_grid_env")
     base = GridLTLEnv(num_envs=num_envs, seed=seed, max_steps=opts.max_steps,
-                      new_map_each_episode=opts.new_map_each_episode, map_seed=map_seed)
+                      new_map_each_episode=opts.new_map_each_episode, map_seed=map_seed,
+                      random_start=opts.random_start)
     props = GridLTLEnv.propositions
     sampler = resolve_sampler(opts.task_sampler, GridTaskSampler(depth=opts.depth, others=props[2:]), props,
                               opts.depth)

@@ -32,8 +32,9 @@ class GridLTLEnv(CellGridEnv):
 
     The map of the paper's grid experiments (Sections V.A-V.B): the events ``c``..``l`` each occupy one
     cell, and the special ``ab`` cell occupies two cells; at an ``ab`` cell the agent satisfies ``a`` or
-    ``b``, drawn once per episode (probability 1/2 each, the same for both ``ab`` cells). The agent always
-    starts at the centre ``(3, 3)``, which never holds an event.
+    ``b``, drawn once per episode (probability 1/2 each, the same for both ``ab`` cells). The agent starts
+    at the centre ``(3, 3)``, which never holds an event (``random_start=True``: on a uniformly drawn empty
+    cell of its map, drawn at each reset: exploring starts, beyond the paper).
 
     =============================  =======================================================================
     Observation (``observation``)  float32 ``[B, 13, 7, 7]`` in {0, 1}: channels 0..11 = the events in the
@@ -64,7 +65,8 @@ class GridLTLEnv(CellGridEnv):
     Options                        ``num_envs`` (B), ``seed``, ``max_steps``, ``new_map_each_episode``,
                                    ``device``, ``map_seed`` (draw the fixed map from this seed alone, so
                                    that collector workers seeded differently, and evaluation with fresh
-                                   episode seeds, share the training map).
+                                   episode seeds, share the training map), ``random_start`` (each episode
+                                   starts on a random empty cell; default the centre).
     =============================  =======================================================================
 
     **Maps.** Event locations are random per seed and fixed for the env's lifetime (the paper: "randomized
@@ -105,7 +107,11 @@ class GridLTLEnv(CellGridEnv):
         new_map_each_episode: bool = False,
         device: torch.device | str = "cpu",
         map_seed: int | None = None,
+        random_start: bool = False,
     ) -> None:
+        if not isinstance(random_start, bool):
+            raise TypeError(f"random_start must be a bool, got {random_start!r}")
+        self.random_start = random_start
         super().__init__(num_envs, seed, max_steps, device, map_seed)
         if map_seed is not None and new_map_each_episode:
             raise ValueError("map_seed fixes one map; it cannot be combined with new_map_each_episode=True")
@@ -212,6 +218,12 @@ class GridLTLEnv(CellGridEnv):
             event_obs = self._event_obs.clone()
             event_obs[rows] = self._channels(event_map[rows])
             self._event_obs = event_obs
+
+    def _start_cells(self) -> torch.Tensor:
+        if not self.random_start:
+            return super()._start_cells()
+        empty = (self.event_map.reshape(self.num_envs, -1) == EMPTY).to(torch.float32)  # the centre is empty
+        return torch.multinomial(empty, 1, generator=self._rng).squeeze(1).to(self.device)
 
     def _observation(self) -> torch.Tensor:
         B, S = self.num_envs, GRID_SIZE

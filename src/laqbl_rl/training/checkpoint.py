@@ -118,7 +118,10 @@ def _unreadable(path: Path, e: Exception) -> str:
 
 #: the env settings an evaluation reports (the env group but its name, batch size and pipe rendering);
 #: each defaults to the checkpoint's training config
-EVAL_SETTINGS = tuple(f.name for f in fields(EnvConfig) if f.name not in ("name", "num_envs", "render", "num_workers"))
+#: the env settings an evaluation takes from the checkpoint (random_start, a training-time exploration aid, is
+#: not one: evaluation starts at the centre, as the paper's)
+EVAL_SETTINGS = tuple(f.name for f in fields(EnvConfig)
+                      if f.name not in ("name", "num_envs", "render", "num_workers", "random_start"))
 
 
 def load_models(models, state: dict, path) -> None:

@@ -126,6 +126,8 @@ class TrainConfig:
             raise ConfigError(f"env.render={self.env.render!r}: choose live or cache")
         if self.env.name == "pipe" and self.env.new_map_each_episode:
             raise ConfigError("env.new_map_each_episode=true: the pipe env's layout is fixed")
+        if self.env.name == "pipe" and self.env.random_start:
+            raise ConfigError("env.random_start=true: the pipe env starts at its fixed start cell (grid only)")
         if self.env.name == "pipe" and self.env.num_workers > 0 and self.collector.async_collection:
             raise ConfigError("env.num_workers > 0 (render processes) needs collector.async_collection=false: "
                               "the collector's worker process cannot start render processes of its own")

@@ -1,0 +1,74 @@
+"""Collect the rung-1 runs of ``scripts/ladder_seeds.sh`` (``runs/ladder_<tag>/ladder1_<method>_seed<s>``)
+into one result file and a markdown table: per run the evaluation (1000 episodes, test seed 10000) and the
+behaviour it converged to.
+
+    .venv/bin/python scripts/collect_ladder.py [--runs runs] [--out docs/results/ladder1_seeds.jsonl]
+
+Behaviour: ``reactive`` when the reaction accuracy (RCT) is >= 0.75; else ``avoid`` when the agent rarely
+passes the ab cell (reactivity < 0.2) and ``through`` when it nearly always does (> 0.8); else ``mixed``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+KEYS = ("return_mean", "reactivity_accuracy", "reactivity", "success_rate", "discounted_return_mean",
+        "expert/through_after_ab", "beginner/switched_after_ab", "end/wrong_branch")
+NAME = re.compile(r"ladder_?(?P<tag>[^/]*)/ladder1_(?P<method>[a-z0-9_]+)_seed(?P<seed>\d+)\.eval\.json$")
+
+
+def behaviour(row: dict) -> str:
+    if row["reactivity_accuracy"] >= 0.75:
+        return "reactive"
+    if row["reactivity"] < 0.2:
+        return "avoid"
+    return "through" if row["reactivity"] > 0.8 else "mixed"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--runs", type=Path, default=Path("runs"))
+    p.add_argument("--out", type=Path, default=Path("docs/results/ladder1_seeds.jsonl"))
+    args = p.parse_args(argv)
+    rows = []
+    for path in sorted(args.runs.glob("ladder*/ladder1_*_seed*.eval.json")):
+        m = NAME.search(path.as_posix())
+        if m is None:
+            continue
+        ev = json.loads(path.read_text())
+        ckpt = path.with_name(path.name.replace(".eval.json", "")) / "config.json"
+        cfg = json.loads(ckpt.read_text()) if ckpt.is_file() else {}
+        row = {"lever": m["tag"] or "default", "method": m["method"], "seed": int(m["seed"]),
+               "normalize_advantage": cfg.get("loss", {}).get("normalize_advantage"),
+               "entropy_coeff": cfg.get("loss", {}).get("entropy_coeff"), "lr": cfg.get("optim", {}).get("lr"),
+               "num_envs": cfg.get("env", {}).get("num_envs"), "random_start": cfg.get("env", {}).get("random_start"),
+               **{k: ev.get(k) for k in KEYS}}
+        row["behaviour"] = behaviour(row)
+        rows.append(row)
+    if not rows:
+        print(f"no rung-1 evaluations under {args.runs}/ladder*/", file=sys.stderr)
+        return 2
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    groups = defaultdict(list)
+    for r in rows:
+        groups[(r["lever"], r["method"])].append(r)
+    print("| lever | method | seeds | reactive / avoid / through / mixed | RT per seed | RCT per seed |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for (lever, method), rs in groups.items():
+        rs.sort(key=lambda r: r["seed"])
+        n = {b: sum(r["behaviour"] == b for r in rs) for b in ("reactive", "avoid", "through", "mixed")}
+        print(f"| {lever} | {method} | {len(rs)} | {n['reactive']} / {n['avoid']} / {n['through']} / {n['mixed']} | "
+              + ", ".join(f"{r['return_mean']:.2f}" for r in rs) + " | "
+              + ", ".join(f"{100 * r['reactivity_accuracy']:.0f}%" for r in rs) + " |")
+    print(f"wrote {args.out} ({len(rows)} runs)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
