@@ -54,6 +54,9 @@ optim:
   eps: 1.0e-8
   max_grad_norm: 0.5
 
+model:
+  belief_confidence: false  # append max_psi b(psi) to the policies' features (beyond the paper)
+
 logger:
   backend: csv          # csv | tensorboard | none
   log_dir: runs

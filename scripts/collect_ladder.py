@@ -40,7 +40,11 @@ def main(argv=None) -> int:
         m = NAME.search(path.as_posix())
         if m is None:
             continue
-        ev = json.loads(path.read_text())
+        try:
+            ev = json.loads(path.read_text())
+        except json.JSONDecodeError as e:
+            print(f"skipping {path}: not a complete evaluation JSON ({e}); still being written?", file=sys.stderr)
+            continue
         ckpt = path.with_name(path.name.replace(".eval.json", "")) / "config.json"
         cfg = json.loads(ckpt.read_text()) if ckpt.is_file() else {}
         row = {"lever": m["tag"] or "default", "method": m["method"], "seed": int(m["seed"]),

@@ -319,3 +319,29 @@ def test_fused_rgcn_equals_torch_geometric_rgcnconv():
     m.zero_grad()
     reference.sum().backward()
     assert torch.allclose(g_fused, m.conv.weight.grad, atol=1e-5)
+
+
+def test_belief_confidence_feature_is_the_largest_filled_weight():
+    """model.belief_confidence: the trunk's features gain one last column, max over filled slots of the
+    belief weights (masked slots ignored, whatever they hold); the rest of the features is the paper's
+    trunk unchanged; the config key reaches the models."""
+    from laqbl_rl.models.actor_critic import StateBeliefEncoder
+    from laqbl_rl.training import from_dict
+    from laqbl_rl.training.build import build_models, make_env_for
+
+    torch.manual_seed(0)
+    paper = StateBeliefEncoder(GridCNN(), BeliefLTLEmbedding(VOCAB))
+    conf = StateBeliefEncoder(paper.state_encoder, paper.belief_embedding, belief_confidence=True)
+    td = fake_td((6,), k=4, seed=3)
+    args = [td.get(k) for k in (keys.OBSERVATION, keys.BELIEF_TOKENS, keys.BELIEF_PARENTS, keys.BELIEF_EDGE_TYPES,
+                                keys.BELIEF_WEIGHTS, keys.BELIEF_MASK)]
+    weights, mask = args[4].clone(), args[5]
+    args[4] = torch.where(mask, weights, torch.full_like(weights, 7.0))  # junk in masked slots: ignored
+    f_paper, f_conf = paper(*args), conf(*args)
+    assert conf.out_features == paper.out_features + 1 == f_conf.shape[-1]
+    assert torch.allclose(f_conf[:, :-1], f_paper)
+    expected = torch.tensor([max(w for w, m in zip(ws, ms) if m) for ws, ms in zip(weights.tolist(), mask.tolist())])
+    assert torch.allclose(f_conf[:, -1], expected)
+    cfg = from_dict({"env": {"num_envs": 2}, "model": {"belief_confidence": True}})
+    models = build_models(cfg, make_env_for(cfg, 2, 0))
+    assert all(p.module[0].module.belief_confidence for p in models.policies.values())

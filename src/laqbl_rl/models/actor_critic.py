@@ -65,17 +65,28 @@ class StateBeliefEncoder(nn.Module):
     A plain module (no cache): :func:`make_actor_critic` wraps it in a ``TensorDictModule`` that writes
     the features to ``<action key>_features``, which the actor and critic heads read (TorchRL's
     ``ActorValueOperator``), so a PPO step computes it once per minibatch explicitly.
+
+    ``belief_confidence=True`` (beyond the paper) appends one more feature, the belief's largest weight
+    ``max_psi b(psi)`` (1 before any branching, 0.95 after an Expert reading, 0.5 after a Beginner's). Eq. 4's
+    ``e_b`` is affine in ``b``, so the 0.5/0.5 belief's ``e_b`` is the midpoint of the two 0.95/0.05 ones: a
+    head must bend to tell "unsure" from both "sure" readings; this feature makes it linear.
     """
 
-    def __init__(self, state_encoder: nn.Module, belief_embedding: BeliefLTLEmbedding):
+    def __init__(self, state_encoder: nn.Module, belief_embedding: BeliefLTLEmbedding,
+                 belief_confidence: bool = False):
         super().__init__()
         self.state_encoder = state_encoder
         self.belief_embedding = belief_embedding
-        self.out_features = int(state_encoder.out_features) + belief_embedding.out_features
+        self.belief_confidence = bool(belief_confidence)
+        self.out_features = (int(state_encoder.out_features) + belief_embedding.out_features
+                             + int(self.belief_confidence))
 
     def forward(self, observation, tokens, parents, edge_types, weights, mask) -> torch.Tensor:
         e_b = self.belief_embedding(tokens, parents, edge_types, weights, mask)
-        return torch.cat([self.state_encoder(observation), e_b], dim=-1)
+        parts = [self.state_encoder(observation), e_b]
+        if self.belief_confidence:
+            parts.append(weights.masked_fill(~mask, 0.0).amax(dim=-1, keepdim=True).to(e_b.dtype))
+        return torch.cat(parts, dim=-1)
 
 
 def _mlp(in_features: int, hidden: Sequence[int], out_features: int, activation: type[nn.Module]):
@@ -113,6 +124,7 @@ def make_actor_critic(
     actor_hidden: Sequence[int] = (64, 64, 64),
     critic_hidden: Sequence[int] = (64, 64),
     ltl2action_init: bool = True,
+    belief_confidence: bool = False,
     spec=None,
 ) -> ActorValueOperator:
     """One policy ``pi(a | s, e_b)`` and its value function on one trunk, as TorchRL's
@@ -130,10 +142,12 @@ def make_actor_critic(
         n_actions: size of the categorical action space.
         action_key: where the action goes (``"action"`` / ``"query"``).
         ltl2action_init: re-initialise every Linear/Embedding with :func:`ltl2action_init_`.
+        belief_confidence: append the belief's largest weight to the trunk's features (beyond the paper:
+            :class:`StateBeliefEncoder`).
         spec: optional action spec for the ``ProbabilisticActor``.
     """
     embedding = BeliefLTLEmbedding(vocab_size, hidden=gnn_hidden, out=embedding_dim, layers=gnn_layers)
-    trunk_net = StateBeliefEncoder(state_encoder_factory(), embedding)
+    trunk_net = StateBeliefEncoder(state_encoder_factory(), embedding, belief_confidence)
     actor_net = _mlp(trunk_net.out_features, actor_hidden, n_actions, nn.ReLU)
     critic_net = _mlp(trunk_net.out_features, critic_hidden, 1, nn.Tanh)
     if ltl2action_init:

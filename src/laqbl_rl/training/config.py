@@ -76,6 +76,13 @@ class OptimConfig:
 
 
 @dataclass
+class ModelConfig:
+    #: append the belief's largest weight to each policy's features (beyond the paper's Eq. 4: README,
+    #: "The ladder over seeds"); false: the paper's trunk concat(CNN(s), e_b)
+    belief_confidence: bool = False
+
+
+@dataclass
 class LoggerConfig:
     backend: str = "csv"  #: csv | tensorboard | none
     log_dir: str = "runs"
@@ -98,6 +105,7 @@ class TrainConfig:
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     loss: LossConfig = field(default_factory=LossConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
 
     @property
