@@ -114,6 +114,7 @@ def fig3(curves: dict, out_dir: str | Path, smooth: int = 1) -> tuple[Path, str]
             drawn += 1
         if not drawn:
             ax.text(0.5, 0.5, f"no curves of setting {setting}", ha="center", va="center", transform=ax.transAxes)
+            ax.set_xticks([])  # no frame axis to show (EngFormatter would label 0..1 as milli-frames)
         else:
             ax.legend(fontsize=8)
         ax.set_title(label)
