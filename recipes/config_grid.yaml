@@ -19,6 +19,8 @@ env:
   p_low: 0.5
   query_failure_prob: 0.1
   bonus: 0.4            # r~
+  bonus_start: null     # bonus schedule (beyond the paper): r~ from this to env.bonus over
+  bonus_anneal_frames: 0 # this many training frames (null/0: env.bonus throughout, the paper)
   max_support: 8        # K
   max_nodes: 64         # N
   new_map_each_episode: false

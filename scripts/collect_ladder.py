@@ -51,6 +51,9 @@ def main(argv=None) -> int:
                "normalize_advantage": cfg.get("loss", {}).get("normalize_advantage"),
                "entropy_coeff": cfg.get("loss", {}).get("entropy_coeff"), "lr": cfg.get("optim", {}).get("lr"),
                "num_envs": cfg.get("env", {}).get("num_envs"), "random_start": cfg.get("env", {}).get("random_start"),
+               "bonus": cfg.get("env", {}).get("bonus"), "bonus_start": cfg.get("env", {}).get("bonus_start"),
+               "bonus_anneal_frames": cfg.get("env", {}).get("bonus_anneal_frames"),
+               "frames": cfg.get("collector", {}).get("total_frames"),
                **{k: ev.get(k) for k in KEYS}}
         row["behaviour"] = behaviour(row)
         rows.append(row)

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from laqbl_rl.belief import EMPTY, Belief, EpisodeBelief
+from laqbl_rl.belief import EMPTY, Belief, EpisodeBelief, annealed_bonus
 from laqbl_rl.ltl import FALSE, TRUE, parse
 from laqbl_rl.ltl.samplers import GridTaskSampler, Task
 
@@ -314,6 +314,16 @@ def test_bonus_amount_is_configurable():
     ep.step(ev(("a", 1.0)), {"a"})
     out = ep.step(ev(("c", 1.0)), {"c"})
     assert out.reward == pytest.approx(1.25)
+
+
+@pytest.mark.parametrize("frames, expected", [(0, 0.8), (25, 0.7), (50, 0.6), (100, 0.4), (1000, 0.4), (-5, 0.8)])
+def test_annealed_bonus_goes_linearly_from_start_to_the_bonus(frames, expected):
+    assert annealed_bonus(frames, 0.4, start=0.8, anneal_frames=100) == pytest.approx(expected)
+
+
+def test_annealed_bonus_without_a_schedule_is_the_bonus():
+    assert annealed_bonus(0, 0.4) == annealed_bonus(10**9, 0.4) == 0.4
+    assert annealed_bonus(0, 0.4, start=0.8, anneal_frames=0) == 0.4
 
 
 def test_completed_uncertain_without_truth():

@@ -299,6 +299,24 @@ def test_resume_of_finished_run_trains_nothing(tmp_path, tiny_checkpoint):
 
 # -- evaluate ---------------------------------------------------------------------------------------
 
+def test_evaluation_turns_the_training_time_aids_off(tmp_path, tiny_checkpoint):
+    """A run trained with exploring starts and a bonus schedule is evaluated as the paper's: the agent at the
+    centre, r~ = env.bonus for every episode (the checkpoint's env settings otherwise)."""
+    from laqbl_rl.training.checkpoint import load_policy_for_eval
+
+    state = load_checkpoint(tiny_checkpoint)
+    state["config"]["env"].update(random_start=True, bonus_start=0.8, bonus_anneal_frames=10_000)
+    path = tmp_path / "aids.pt"
+    save_checkpoint(path, state)
+    env, _policy, info = load_policy_for_eval(path, None, 4, seed=10_000)
+    assert env.base_env.random_start is False
+    belief_t = env.transform[-1]
+    assert belief_t.bonus_start is None and belief_t.current_bonus == 0.4
+    env.reset()
+    assert [ep.bonus for ep in belief_t.episodes] == [0.4] * 4
+    assert "random_start" not in info["settings"] and "bonus_start" not in info["settings"]
+
+
 def test_evaluate_checkpoint_json(tiny_checkpoint):
     r = _run(["-m", "laqbl_rl.evaluate", "--checkpoint", tiny_checkpoint, "--episodes", 20, "--num-envs", 10,
               "--query-failure-prob", 0, "--json"], timeout=300)
@@ -488,6 +506,10 @@ def test_training_checkpoint_is_plain_data(tiny_checkpoint):
     ({"env": {"query_failure_prob": 1.1}}, r"env\.query_failure_prob is a probability"),
     ({"env": {"max_support": 0}}, r"env\.max_support must be >= 1, got 0"),
     ({"env": {"max_steps": 0}}, r"env\.max_steps must be >= 1, got 0"),
+    ({"env": {"bonus_start": 0.8}}, r"env\.bonus_start=0\.8 .*env\.bonus_anneal_frames >= 1"),
+    ({"env": {"bonus_start": -0.1, "bonus_anneal_frames": 10}},
+     r"env\.bonus_start=-0\.1 .*needs env\.bonus_start >= 0"),
+    ({"env": {"bonus_anneal_frames": 100}}, r"env\.bonus_anneal_frames=100 without env\.bonus_start"),
 ])
 def test_config_out_of_range_values_raise_naming_the_key(data, message):
     with pytest.raises(ConfigError, match=message):

@@ -532,6 +532,39 @@ def test_completing_a_branch(target, reward, success, completed_u, truth_u):
     assert not nxt[keys.QUERY_FAILED].any()
 
 
+def test_bonus_schedule_sets_each_episodes_bonus_at_its_reset_and_pays_it():
+    """env.bonus_start / bonus_anneal_frames: an episode reset after f frames pays annealed_bonus(f) (the transform
+    counts B frames per step from frames_done); a completion of the uncertain disjunct pays 1 + that bonus."""
+    from laqbl_rl.belief import annealed_bonus
+
+    b, anneal = 8, 400
+    env = grid_env(b, seed=2, p_expert=0.5, bonus_start=1.2, bonus_anneal_frames=anneal)
+    belief_t = env.transform[2]
+    td = env.reset()
+    assert [ep.bonus for ep in belief_t.episodes] == pytest.approx([1.2] * b)
+    frames, reset_at, paid = 0, [0] * b, 0
+    for _ in range(600):
+        td = env.rand_action(td)
+        td, nxt_root = env.step_and_maybe_reset(td)
+        frames += b
+        assert belief_t.frames == frames
+        nxt = td["next"]
+        for i in nxt[keys.DONE].reshape(-1).nonzero().squeeze(-1).tolist():
+            if nxt[keys.TRUTH_UNCERTAIN][i]:
+                assert nxt[keys.REWARD][i].item() == pytest.approx(1.0 + annealed_bonus(reset_at[i], 0.4, 1.2, anneal))
+                paid += 1
+            reset_at[i] = frames
+            assert belief_t.episodes[i].bonus == pytest.approx(annealed_bonus(frames, 0.4, 1.2, anneal))
+        td = nxt_root
+    assert paid > 0 and belief_t.current_bonus == 0.4
+    # a resumed run's env starts where the schedule was: past it, the bonus is the final one
+    late = grid_env(2, seed=2, bonus_start=1.2, bonus_anneal_frames=anneal, frames_done=anneal // 2)
+    late.reset()
+    assert [ep.bonus for ep in late.transform[2].episodes] == pytest.approx([0.8, 0.8])
+    with pytest.raises(ValueError, match="bonus_anneal_frames >= 1"):
+        grid_env(1, bonus_start=1.0)
+
+
 def test_no_reward_before_termination():
     env = grid_env(16, seed=3, p_expert=0.5)
     roll = env.rollout(150, break_when_any_done=False)

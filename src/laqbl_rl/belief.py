@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from .ltl import FALSE, TRUE, Formula, parse, progress
 from .ltl.samplers import Task
 
-__all__ = ["DEFAULT_MAX_SUPPORT", "EMPTY", "Belief", "EpisodeBelief", "StepOutcome"]
+__all__ = ["DEFAULT_MAX_SUPPORT", "EMPTY", "Belief", "EpisodeBelief", "StepOutcome", "annealed_bonus"]
 
 DEFAULT_MAX_SUPPORT = 8
 EMPTY: frozenset = frozenset()
@@ -167,6 +167,21 @@ class StepOutcome:
     completed_uncertain: bool  #: a belief branch that became true had completed the uncertain disjunction
     changed: bool  #: the belief changed (its graph tensors must be re-encoded)
     completed_weight: float = 0.0  #: belief of the branches that are ``true`` when the episode ends
+
+
+def annealed_bonus(frames: int, bonus: float, start: float | None = None, anneal_frames: int = 0) -> float:
+    """The r~ of an episode that starts after ``frames`` env frames of training, under the bonus schedule
+    (beyond the paper, which keeps r~ fixed; README "The ladder over seeds")::
+
+        r~(f) = start + (bonus - start) * min(f / anneal_frames, 1)
+
+    ``start=None`` (or ``anneal_frames=0``): ``bonus`` throughout (the paper). From ``anneal_frames`` on it is
+    ``bonus``, so a run trained past the schedule optimises the paper's objective.
+    """
+    if start is None or anneal_frames <= 0:
+        return float(bonus)
+    t = min(max(frames, 0) / anneal_frames, 1.0)
+    return float(start + (bonus - start) * t)
 
 
 class EpisodeBelief:

@@ -36,11 +36,13 @@ def resolve_sampler(task_sampler: TaskSampler | str | None, default: TaskSampler
 
 
 def stack_transforms(base_env: EnvBase, method: str | MethodSpec, seed: int, options: EnvOptions, *,
-                     task_sampler: TaskSampler, detector: EventDetector | None = None) -> TransformedEnv:
+                     task_sampler: TaskSampler, detector: EventDetector | None = None,
+                     frames_done: int = 0) -> TransformedEnv:
     """Put a method's transforms (:class:`~laqbl_rl.methods.MethodSpec`) on a cell-grid env (its
     ``propositions``, ``uncertain_groups``, moves ``0..NUM_MOVES-1`` and ``STAY``), with the settings
     ``options`` (used by the grid and pipe factories); ``detector``: a detector transform built by the
-    caller (the pipe's ``cnn``) instead of ``EventDetector(kind=options.detector)``."""
+    caller (the pipe's ``cnn``) instead of ``EventDetector(kind=options.detector)``; ``frames_done``: the
+    training frames before this env's first step (a resumed run's), where the bonus schedule starts."""
     spec = method_spec(method)
     if detector is None and options.detector == "cnn":
         raise ValueError("detector='cnn' (the learned camera detector) classifies the pipe env's hand-camera "
@@ -51,12 +53,14 @@ def stack_transforms(base_env: EnvBase, method: str | MethodSpec, seed: int, opt
     query_t = spec.query_transform(NUM_MOVES, STAY, options.query_failure_prob, seed=seed * 7919 + 2)
     belief_t = BeliefProgression(base_env.propositions, task_sampler, bonus=options.bonus,
                                  max_support=options.max_support, max_nodes=options.max_nodes,
-                                 most_likely=spec.most_likely, seed=seed * 7919 + 3)
+                                 most_likely=spec.most_likely, seed=seed * 7919 + 3,
+                                 bonus_start=options.bonus_start, bonus_anneal_frames=options.bonus_anneal_frames,
+                                 frames_done=frames_done)
     return TransformedEnv(base_env, Compose(detector_t, query_t, belief_t))
 
 
 def make_grid_env(num_envs: int = 1, method: str = "ours", seed: int = 0, *, map_seed: int | None = None,
-                  **options) -> TransformedEnv:
+                  frames_done: int = 0, **options) -> TransformedEnv:
     """The 7x7 grid world with the full stack of ``method`` (defaults: the paper's Section V.B setting).
 
     Args:
@@ -64,6 +68,7 @@ def make_grid_env(num_envs: int = 1, method: str = "ours", seed: int = 0, *, map
         method: one of :data:`METHODS` (:mod:`laqbl_rl.methods`).
         seed: seeds the base env (map unless ``map_seed`` is given, ab draws) and each transform.
         map_seed: seed of the map alone (evaluation uses the training map with fresh episode seeds).
+        frames_done: training frames already done (a resumed run's): where the bonus schedule starts.
         options: the fields of :class:`~laqbl_rl.env_options.EnvOptions` (``depth``, ``task_sampler``,
             ``detector``, ``p_expert``, ``p_high``, ``p_low``, ``query_failure_prob``, ``bonus``,
             ``max_support``, ``max_nodes``, ``max_steps``, ``new_map_each_episode``), defaults and
@@ -77,4 +82,4 @@ def make_grid_env(num_envs: int = 1, method: str = "ours", seed: int = 0, *, map
     props = GridLTLEnv.propositions
     sampler = resolve_sampler(opts.task_sampler, GridTaskSampler(depth=opts.depth, others=props[2:]), props,
                               opts.depth)
-    return stack_transforms(base, spec, seed, opts, task_sampler=sampler)
+    return stack_transforms(base, spec, seed, opts, task_sampler=sampler, frames_done=frames_done)

@@ -22,7 +22,7 @@ def pipe_task_sampler(depth="2-4") -> GridTaskSampler:
 
 
 def make_pipe_env(num_envs: int = 1, method: str = "ours", seed: int = 0, *, map_seed: int | None = None,
-                  **options) -> TransformedEnv:
+                  frames_done: int = 0, **options) -> TransformedEnv:
     """The pipe-inspection env with the full stack of ``method`` (defaults: the paper's setting).
 
     Args:
@@ -30,6 +30,7 @@ def make_pipe_env(num_envs: int = 1, method: str = "ours", seed: int = 0, *, map
         method: one of :data:`~laqbl_rl.methods.METHODS`.
         seed: seeds the base env (gauge readings) and each transform.
         map_seed: accepted for the grid's interface; the layout is fixed, so it changes nothing.
+        frames_done: training frames already done (a resumed run's): where the bonus schedule starts.
         options: the fields of :class:`~laqbl_rl.env_options.PipeOptions`: those of
             :func:`~laqbl_rl.envs.factory.make_grid_env` (``task_sampler`` ``"grid"`` or ``None``: the pipe's
             own task space, :func:`pipe_task_sampler`; ``new_map_each_episode`` only ``False``: the pipe
@@ -50,7 +51,8 @@ def make_pipe_env(num_envs: int = 1, method: str = "ours", seed: int = 0, *, map
     detector = cnn_detector(opts.detector_checkpoint, opts.p_expert, seed) if opts.detector == "cnn" else None
     base = PipeLTLEnv(num_envs=num_envs, seed=seed, max_steps=opts.max_steps, render=opts.render,
                       num_workers=opts.num_workers, map_seed=map_seed)
-    return stack_transforms(base, spec, seed, opts, task_sampler=sampler, detector=detector)
+    return stack_transforms(base, spec, seed, opts, task_sampler=sampler, detector=detector,
+                            frames_done=frames_done)
 
 
 def cnn_detector(checkpoint: str, p_good: float, seed: int):

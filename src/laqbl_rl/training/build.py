@@ -19,8 +19,9 @@ from .config import TrainConfig
 __all__ = ["AgentModels", "build_models", "make_env_for"]
 
 
-def make_env_for(cfg: TrainConfig, num_envs: int, seed: int, **overrides):
-    """The env stack of ``cfg.method`` (training: ``seed`` = cfg.seed; evaluation: a test seed)."""
+def make_env_for(cfg: TrainConfig, num_envs: int, seed: int, *, frames_done: int = 0, **overrides):
+    """The env stack of ``cfg.method`` (training: ``seed`` = cfg.seed; evaluation: a test seed).
+    ``frames_done``: the run's frames so far, where the bonus schedule (``env.bonus_start``) resumes."""
     e = cfg.env
     # the env group's settings of the factory (EnvOptions; PipeOptions adds the pipe's rendering)
     names = [f.name for f in fields(EnvOptions if e.name == "grid" else PipeOptions)]
@@ -29,10 +30,10 @@ def make_env_for(cfg: TrainConfig, num_envs: int, seed: int, **overrides):
     if e.name == "grid":
         from ..envs import make_grid_env
 
-        return make_grid_env(num_envs, cfg.method, seed, **options)
+        return make_grid_env(num_envs, cfg.method, seed, frames_done=frames_done, **options)
     from ..envs import make_pipe_env
 
-    return make_pipe_env(num_envs, cfg.method, seed, **options)
+    return make_pipe_env(num_envs, cfg.method, seed, frames_done=frames_done, **options)
 
 
 class AgentModels(nn.Module):

@@ -24,7 +24,7 @@ import os
 import pickle
 import random
 import tempfile
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 import torch
@@ -116,12 +116,12 @@ def _unreadable(path: Path, e: Exception) -> str:
             "delete it to start over, or point to another checkpoint")
 
 
-#: the env settings an evaluation reports (the env group but its name, batch size and pipe rendering);
-#: each defaults to the checkpoint's training config
-#: the env settings an evaluation takes from the checkpoint (random_start, a training-time exploration aid, is
-#: not one: evaluation starts at the centre, as the paper's)
+#: the env settings an evaluation takes from the checkpoint (the env group but its name, batch size and pipe
+#: rendering); not the training-time aids: random_start (evaluation starts at the centre, as the paper's) and
+#: the bonus schedule (evaluation pays the final r~, env.bonus)
+TRAINING_ONLY = {"random_start": False, "bonus_start": None, "bonus_anneal_frames": 0}
 EVAL_SETTINGS = tuple(f.name for f in fields(EnvConfig)
-                      if f.name not in ("name", "num_envs", "render", "num_workers", "random_start"))
+                      if f.name not in ("name", "num_envs", "render", "num_workers", *TRAINING_ONLY))
 
 
 def load_models(models, state: dict, path) -> None:
@@ -162,6 +162,8 @@ def load_policy_for_eval(path, env_name: str | None, num_envs: int, seed: int, m
     if cfg.env.name != "pipe" and {"render", "num_workers"} & set(given):
         raise ValueError(f"--render and --num-workers apply to --env pipe only; checkpoint {path} was trained on "
                          f"env {cfg.env.name!r}")
+    # the training-time aids are off in evaluation (centre start, the final r~), whatever the run trained with
+    cfg = replace(cfg, env=replace(cfg.env, **TRAINING_ONLY))
     settings = {k: getattr(cfg.env, k) for k in EVAL_SETTINGS}
     if cfg.env.name == "pipe":
         settings["render"] = cfg.env.render

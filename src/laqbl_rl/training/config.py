@@ -160,6 +160,13 @@ class TrainConfig:
         if self.env.bonus < 0:
             raise ConfigError(f"env.bonus (r~, paid when the truth completes the uncertain disjunct) must be >= 0, "
                               f"got {self.env.bonus}")
+        if self.env.bonus_start is not None and (self.env.bonus_start < 0 or self.env.bonus_anneal_frames < 1):
+            raise ConfigError(f"env.bonus_start={self.env.bonus_start} (r~ at frame 0 of the bonus schedule) needs "
+                              f"env.bonus_start >= 0 and env.bonus_anneal_frames >= 1, the frames over which r~ goes "
+                              f"to env.bonus (got {self.env.bonus_anneal_frames}); or env.bonus_start=null")
+        if self.env.bonus_start is None and self.env.bonus_anneal_frames != 0:
+            raise ConfigError(f"env.bonus_anneal_frames={self.env.bonus_anneal_frames} without env.bonus_start: set "
+                              "env.bonus_start (r~ at frame 0), or env.bonus_anneal_frames=0")
         for name, value in (("env.max_support", self.env.max_support), ("env.max_steps", self.env.max_steps)):
             if value < 1:
                 raise ConfigError(f"{name} must be >= 1, got {value}")
@@ -221,6 +228,9 @@ def _build(cls, data: dict[str, Any], path: str):
         default = getattr(cls(), name)
         if is_dataclass(default):
             kwargs[name] = _build(type(default), value, f"{path}.{name}" if path else name)
+        elif default is None:  # an optional setting ("float | None"): null, or a value of the annotated type
+            typ = {"float": float, "int": int, "str": str}[str(known[name].type).split("|")[0].strip()]
+            kwargs[name] = None if value is None else _coerce(value, typ, f"{path}.{name}" if path else name)
         else:
             kwargs[name] = _coerce(value, type(default), f"{path}.{name}" if path else name)
     return cls(**kwargs)

@@ -21,6 +21,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from .. import keys
+from ..belief import annealed_bonus
 from ..methods import QUERY_PHASE
 from ..metrics import EpisodeMetrics
 from ..models import value_operator
@@ -33,7 +34,7 @@ from .run_dir import open_run
 __all__ = ["AgentModels", "build_models", "make_env_for", "ppo_step", "train"]
 
 
-def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int):
+def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int, frames_done: int = 0):
     """The run's TorchRL collector.
 
     ``collector.async_collection=true`` (default): one worker process steps its own copy of the env stack
@@ -51,7 +52,7 @@ def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int):
         return Collector(env, policy, frames_per_batch=fpb, total_frames=total_frames,
                          auto_register_policy_transforms=False)
     env.close()  # the worker builds its own
-    make = functools.partial(make_env_for, cfg, cfg.env.num_envs, seed, map_seed=cfg.seed)
+    make = functools.partial(make_env_for, cfg, cfg.env.num_envs, seed, map_seed=cfg.seed, frames_done=frames_done)
     return Collector([make], policy, num_collectors=1, sync=False, frames_per_batch=fpb,
                      total_frames=total_frames, auto_register_policy_transforms=False,
                      weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},
@@ -162,7 +163,8 @@ def train(cfg: TrainConfig) -> dict:
     frames, updates, state, run_dir, ckpt_path, logger = open_run(cfg)
     torch.manual_seed(cfg.seed)
     # a resumed run starts fresh episodes from a seed of its own (the map stays: map_seed = cfg.seed)
-    env = make_env_for(cfg, cfg.env.num_envs, cfg.seed + 1_000_003 * updates, map_seed=cfg.seed)
+    env = make_env_for(cfg, cfg.env.num_envs, cfg.seed + 1_000_003 * updates, map_seed=cfg.seed,
+                       frames_done=frames)
     models = build_models(cfg, env)
     learners = _make_learners(cfg, models)
     if state is not None:
@@ -178,7 +180,8 @@ def train(cfg: TrainConfig) -> dict:
     if remaining <= 0:
         return metrics_out
     total = math.ceil(remaining / cfg.collector.frames_per_batch) * cfg.collector.frames_per_batch
-    collector = make_collector(cfg, env, models.policy, total, seed=cfg.seed + 1_000_003 * updates)
+    collector = make_collector(cfg, env, models.policy, total, seed=cfg.seed + 1_000_003 * updates,
+                               frames_done=frames)
     bar = _progress(cfg, frames)
     t_last = time.perf_counter()
 
@@ -228,6 +231,9 @@ def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, c
     for k, v in episodes.items():
         if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v)):
             out[f"train/{k}" if k != "return_mean" else "return_mean"] = float(v)
+    if cfg.env.bonus_start is not None:  # the bonus schedule: r~ of the episodes reset during this batch
+        out["train/bonus"] = annealed_bonus(frames - batch.numel(), cfg.env.bonus, cfg.env.bonus_start,
+                                            cfg.env.bonus_anneal_frames)
     phase = batch.get(keys.PHASE, None)
     if phase is not None and keys.QUERY in batch.keys():
         on_query = phase == QUERY_PHASE

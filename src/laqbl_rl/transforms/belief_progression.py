@@ -44,7 +44,7 @@ from torchrl.data import Binary, Bounded, Composite
 from torchrl.envs.transforms import Transform
 
 from .. import keys
-from ..belief import DEFAULT_MAX_SUPPORT, EMPTY, EpisodeBelief
+from ..belief import DEFAULT_MAX_SUPPORT, EMPTY, EpisodeBelief, annealed_bonus
 from ..graphs import FormulaGraphEncoder
 from ..ltl import progress
 from ..ltl.samplers import GridTaskSampler, TaskSampler
@@ -70,6 +70,11 @@ class BeliefProgression(Transform):
         propositions: the env's proposition names (columns of ``labels``).
         task_sampler: draws a :class:`~laqbl_rl.ltl.samplers.Task` per episode (default: the paper's grid tasks).
         bonus: r~ (paper 0.4).
+        bonus_start, bonus_anneal_frames: the bonus schedule (beyond the paper;
+            :func:`~laqbl_rl.belief.annealed_bonus`): an episode reset after ``f`` frames pays r~ annealed
+            linearly from ``bonus_start`` to ``bonus`` over ``bonus_anneal_frames`` frames. The transform
+            counts the frames it steps (``frames``: batch size per step) from ``frames_done`` (a resumed
+            run's), so the schedule holds in a collector's worker process too. ``None``: ``bonus`` always.
         max_support: K, the belief's support cap (default 8).
         max_nodes: N, the node cap of one formula graph (default 64); must be at least the sampler's
             ``max_formula_size()`` where it has one (the samplers of :mod:`laqbl_rl.ltl.samplers` do).
@@ -79,7 +84,8 @@ class BeliefProgression(Transform):
 
     def __init__(self, propositions: Sequence[str], task_sampler: TaskSampler | None = None, bonus: float = 0.4,
                  max_support: int = DEFAULT_MAX_SUPPORT, max_nodes: int = 64, most_likely: bool = False,
-                 seed: int | None = None):
+                 seed: int | None = None, bonus_start: float | None = None, bonus_anneal_frames: int = 0,
+                 frames_done: int = 0):
         # every key it writes (the module docstring's table), as TorchRL transforms declare them
         super().__init__(in_keys=[keys.EVIDENCE, keys.LABELS],
                          out_keys=[keys.BELIEF_TOKENS, keys.BELIEF_PARENTS, keys.BELIEF_EDGE_TYPES, keys.BELIEF_WEIGHTS,
@@ -90,6 +96,12 @@ class BeliefProgression(Transform):
         self.propositions = tuple(propositions)
         self.task_sampler = task_sampler or GridTaskSampler()
         self.bonus = float(bonus)
+        if bonus_start is not None and (bonus_start < 0 or bonus_anneal_frames < 1):
+            raise ValueError(f"bonus_start={bonus_start} needs bonus_start >= 0 and bonus_anneal_frames >= 1 (the "
+                             f"frames over which r~ goes from bonus_start to bonus), got {bonus_anneal_frames}")
+        self.bonus_start = None if bonus_start is None else float(bonus_start)
+        self.bonus_anneal_frames = int(bonus_anneal_frames)
+        self.frames = int(frames_done)
         self.most_likely = bool(most_likely)
         self.slots = 1 if most_likely else int(max_support)
         self.max_support = int(max_support)
@@ -161,7 +173,7 @@ class BeliefProgression(Transform):
         for i in mask.nonzero().squeeze(-1).tolist():
             task = self.task_sampler(self.rng)
             self.encoder.vocabulary.check(task.formula)
-            self.episodes[i] = EpisodeBelief(task, self.bonus, self.max_support, self.most_likely)
+            self.episodes[i] = EpisodeBelief(task, self.current_bonus, self.max_support, self.most_likely)
             self._stable[i] = False
             self._encode_row(i)
         self._write(tensordict_reset)
@@ -171,10 +183,16 @@ class BeliefProgression(Transform):
         tensordict_reset.set(keys.COMPLETED_WEIGHT, torch.zeros(b))
         return tensordict_reset
 
+    @property
+    def current_bonus(self) -> float:
+        """The r~ an episode reset now pays (``bonus`` unless a schedule is set)."""
+        return annealed_bonus(self.frames, self.bonus, self.bonus_start, self.bonus_anneal_frames)
+
     def _step(self, tensordict, next_tensordict):
         labels = next_tensordict.get(keys.LABELS)
         _check_batched(labels, self.propositions)
         b, n_props = labels.shape
+        self.frames += b
         evidence = next_tensordict.get(keys.EVIDENCE, None)
         if evidence is None:
             evidence = next_tensordict.get(keys.DETECTOR_OUTPUT, None)
