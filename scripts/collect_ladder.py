@@ -1,4 +1,4 @@
-"""Collect the rung-1 runs of ``scripts/ladder_seeds.sh`` (``runs/ladder_<tag>/ladder1_<method>_seed<s>``)
+"""Collect the ladder runs of ``scripts/ladder_seeds.sh`` (``runs/ladder_<tag>/ladder<rung>_<method>_seed<s>``)
 into one result file and a markdown table: per run the evaluation (1000 episodes, test seed 10000) and the
 behaviour it converged to.
 
@@ -19,7 +19,7 @@ from pathlib import Path
 
 KEYS = ("return_mean", "reactivity_accuracy", "reactivity", "success_rate", "discounted_return_mean",
         "expert/through_after_ab", "beginner/switched_after_ab", "end/wrong_branch")
-NAME = re.compile(r"ladder_?(?P<tag>[^/]*)/ladder1_(?P<method>[a-z0-9_]+)_seed(?P<seed>\d+)\.eval\.json$")
+NAME = re.compile(r"ladder_?(?P<tag>[^/]*)/ladder(?P<rung>[123])_(?P<method>[a-z0-9_]+)_seed(?P<seed>\d+)\.eval\.json$")
 
 
 def behaviour(row: dict) -> str:
@@ -36,7 +36,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=Path("docs/results/ladder1_seeds.jsonl"))
     args = p.parse_args(argv)
     rows = []
-    for path in sorted(args.runs.glob("ladder*/ladder1_*_seed*.eval.json")):
+    for path in sorted(args.runs.glob("ladder*/ladder[123]_*_seed*.eval.json")):
         m = NAME.search(path.as_posix())
         if m is None:
             continue
@@ -47,7 +47,7 @@ def main(argv=None) -> int:
             continue
         ckpt = path.with_name(path.name.replace(".eval.json", "")) / "config.json"
         cfg = json.loads(ckpt.read_text()) if ckpt.is_file() else {}
-        row = {"lever": m["tag"] or "default", "method": m["method"], "seed": int(m["seed"]),
+        row = {"rung": int(m["rung"]), "lever": m["tag"] or "default", "method": m["method"], "seed": int(m["seed"]),
                "normalize_advantage": cfg.get("loss", {}).get("normalize_advantage"),
                "entropy_coeff": cfg.get("loss", {}).get("entropy_coeff"), "lr": cfg.get("optim", {}).get("lr"),
                "num_envs": cfg.get("env", {}).get("num_envs"), "random_start": cfg.get("env", {}).get("random_start"),
@@ -58,19 +58,20 @@ def main(argv=None) -> int:
         row["behaviour"] = behaviour(row)
         rows.append(row)
     if not rows:
-        print(f"no rung-1 evaluations under {args.runs}/ladder*/", file=sys.stderr)
+        print(f"no ladder evaluations under {args.runs}/ladder*/", file=sys.stderr)
         return 2
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("".join(json.dumps(r) + "\n" for r in rows))
     groups = defaultdict(list)
     for r in rows:
-        groups[(r["lever"], r["method"])].append(r)
-    print("| lever | method | seeds | reactive / avoid / through / mixed | RT per seed | RCT per seed |")
-    print("| --- | --- | --- | --- | --- | --- |")
-    for (lever, method), rs in groups.items():
+        groups[(r["rung"], r["lever"], r["method"])].append(r)
+    print("| rung | lever | method | seeds | reactive / avoid / through / mixed | RT per seed | RCT per seed |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for (rung, lever, method), rs in sorted(groups.items()):
         rs.sort(key=lambda r: r["seed"])
         n = {b: sum(r["behaviour"] == b for r in rs) for b in ("reactive", "avoid", "through", "mixed")}
-        print(f"| {lever} | {method} | {len(rs)} | {n['reactive']} / {n['avoid']} / {n['through']} / {n['mixed']} | "
+        print(f"| {rung} | {lever} | {method} | {', '.join(str(r['seed']) for r in rs)} | "
+              f"{n['reactive']} / {n['avoid']} / {n['through']} / {n['mixed']} | "
               + ", ".join(f"{r['return_mean']:.2f}" for r in rs) + " | "
               + ", ".join(f"{100 * r['reactivity_accuracy']:.0f}%" for r in rs) + " |")
     print(f"wrote {args.out} ({len(rows)} runs)")

@@ -1,0 +1,91 @@
+"""Learning curves of ladder levers over seeds: one column per lever (``runs/ladder_<tag>``), one row per
+quantity (return, ab visits, switching after a Beginner reading, following an Expert reading, r~), each seed a
+thin line and their mean a thick one (moving average over ``--smooth`` updates).
+
+    .venv/bin/python scripts/plot_ladder.py default anneal6 anneal6rs --rung 1 --out docs/figures/ladder1_levers.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+ROWS = (("return_mean", "return"), ("train/expert/queried_ab", "ab visited (Expert episodes)"),
+        ("train/beginner/switched_after_ab", "switched after a Beginner reading"),
+        ("train/expert/through_after_ab", "followed an Expert reading"), ("train/bonus", "r~ of the episodes"))
+
+
+def read(run: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
+    path = run / "logs" / "scalars" / f"{name}.csv"
+    if not path.exists():
+        return np.zeros(0), np.zeros(0)
+    with open(path) as f:
+        rows = [(float(a), float(b)) for a, b in csv.reader(f)]
+    rows.sort()
+    return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+
+
+def smooth(y: np.ndarray, k: int) -> np.ndarray:
+    if k <= 1 or len(y) < k:
+        return y
+    return np.convolve(y, np.ones(k) / k, mode="valid")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("tags", nargs="+", help="levers: runs/ladder_<tag> (default: runs/ladder)")
+    p.add_argument("--rung", type=int, default=1)
+    p.add_argument("--runs", type=Path, default=Path("runs"))
+    p.add_argument("--smooth", type=int, default=10)
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args(argv)
+    fig, axes = plt.subplots(len(ROWS), len(args.tags), figsize=(3.6 * len(args.tags), 2.0 * len(ROWS)),
+                             squeeze=False, sharex="col")
+    found = 0
+    for j, tag in enumerate(args.tags):
+        folder = args.runs / ("ladder" if tag == "default" else f"ladder_{tag}")  # the lever-less runs: runs/ladder
+        runs = sorted(folder.glob(f"ladder{args.rung}_*_seed*"))
+        runs = [r for r in runs if r.is_dir()]
+        found += len(runs)
+        axes[0, j].set_title(f"{tag} ({len(runs)} seeds)", fontsize=9)
+        for i, (name, label) in enumerate(ROWS):
+            ax = axes[i, j]
+            curves = []
+            for run in runs:
+                x, y = read(run, name)
+                if len(y) == 0:
+                    continue
+                k = min(args.smooth, len(y))
+                xs, ys = x[k - 1:], smooth(y, k)
+                seed = run.name.rsplit("_seed", 1)[-1]
+                ax.plot(xs, ys, lw=0.8, alpha=0.7, color=f"C{int(seed) % 10}", label=f"seed {seed}")
+                curves.append((xs, ys))
+            if curves:
+                grid = np.linspace(max(c[0][0] for c in curves), min(c[0][-1] for c in curves), 100)
+                ax.plot(grid, np.mean([np.interp(grid, *c) for c in curves], axis=0), color="k", lw=2)
+            if j == 0:
+                ax.set_ylabel(label, fontsize=8)
+            ax.tick_params(labelsize=7)
+        if runs:
+            axes[0, j].legend(fontsize=6, loc="lower right")
+        axes[-1, j].set_xlabel("frames", fontsize=8)
+    if not found:
+        print(f"no ladder{args.rung} runs under {args.runs}/ladder_<tag> for {args.tags}", file=sys.stderr)
+        return 2
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=110)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
