@@ -4,6 +4,7 @@ behaviour it converged to.
 
     .venv/bin/python scripts/collect_ladder.py [--runs runs] [--out docs/results/ladder1_seeds.jsonl]
 
+It prints the table per lever, then the behaviour of each run by map (the seed is the map).
 Behaviour: ``reactive`` when the reaction accuracy (RCT) is >= 0.75; else ``avoid`` when the agent rarely
 passes the ab cell (reactivity < 0.2) and ``through`` when it nearly always does (> 0.8); else ``mixed``.
 """
@@ -74,6 +75,13 @@ def main(argv=None) -> int:
               f"{n['reactive']} / {n['avoid']} / {n['through']} / {n['mixed']} | "
               + ", ".join(f"{r['return_mean']:.2f}" for r in rs) + " | "
               + ", ".join(f"{100 * r['reactivity_accuracy']:.0f}%" for r in rs) + " |")
+    # the same runs by map (seed = map): R reactive, A avoid, T through, M mixed
+    seeds = sorted({r["seed"] for r in rows})
+    print("\n| rung | lever | method | " + " | ".join(f"map {s}" for s in seeds) + " |")
+    print("| --- | --- | --- | " + " | ".join("---" for _ in seeds) + " |")
+    for (rung, lever, method), rs in sorted(groups.items()):
+        by_seed = {r["seed"]: r["behaviour"][0].upper() for r in rs}
+        print(f"| {rung} | {lever} | {method} | " + " | ".join(by_seed.get(s, "") for s in seeds) + " |")
     print(f"wrote {args.out} ({len(rows)} runs)")
     return 0
 

@@ -299,6 +299,20 @@ def test_resume_of_finished_run_trains_nothing(tmp_path, tiny_checkpoint):
 
 # -- evaluate ---------------------------------------------------------------------------------------
 
+def test_trainer_logs_the_bonus_of_the_schedule():
+    """train/bonus: the r~ of the episodes reset during the logged batch (its first frame's), only with a schedule."""
+    from tensordict import TensorDict
+
+    from laqbl_rl.training.trainer import _log
+
+    cfg = from_dict({"env": {"bonus_start": 0.8, "bonus_anneal_frames": 4096}})
+    batch = TensorDict({}, [2048])
+    assert _log(None, 2048, {}, {}, 1.0, batch, cfg)["train/bonus"] == pytest.approx(0.8)
+    assert _log(None, 4096, {}, {}, 1.0, batch, cfg)["train/bonus"] == pytest.approx(0.6)
+    assert _log(None, 10_240, {}, {}, 1.0, batch, cfg)["train/bonus"] == pytest.approx(0.4)
+    assert "train/bonus" not in _log(None, 2048, {}, {}, 1.0, batch, from_dict({}))
+
+
 def test_evaluation_turns_the_training_time_aids_off(tmp_path, tiny_checkpoint):
     """A run trained with exploring starts and a bonus schedule is evaluated as the paper's: the agent at the
     centre, r~ = env.bonus for every episode (the checkpoint's env settings otherwise)."""

@@ -231,7 +231,7 @@ def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, c
     for k, v in episodes.items():
         if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v)):
             out[f"train/{k}" if k != "return_mean" else "return_mean"] = float(v)
-    if cfg.env.bonus_start is not None:  # the bonus schedule: r~ of the episodes reset during this batch
+    if cfg is not None and cfg.env.bonus_start is not None:  # the schedule: r~ of the episodes reset in this batch
         out["train/bonus"] = annealed_bonus(frames - batch.numel(), cfg.env.bonus, cfg.env.bonus_start,
                                             cfg.env.bonus_anneal_frames)
     phase = batch.get(keys.PHASE, None)
