@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# A rung of the ladder over seeds with one lever (README, "The ladder over seeds"): train each seed (its map),
+# A rung of the ladder over seeds with one lever (README, "Ladder, rung 1, over seeds and maps"): train each seed (its map),
 # then evaluate 1000 episodes (test seed 10000, centre start, the final r~).
 #   taskset -c 1 scripts/ladder_seeds.sh TAG "override ..." SEED...
 #   e.g. scripts/ladder_seeds.sh norm "loss.normalize_advantage=true" 0 1 2   -> runs/ladder_norm/ladder1_ours_seed*

@@ -8,7 +8,6 @@ thin line and their mean a thick one (moving average over ``--smooth`` updates).
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
@@ -18,19 +17,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from laqbl_rl.sweep.results import read_curve
+
 ROWS = (("return_mean", "return"), ("train/expert/queried_ab", "ab visited (Expert episodes)"),
         ("train/beginner/switched_after_ab", "switched after a Beginner reading"),
         ("train/expert/through_after_ab", "followed an Expert reading"), ("train/bonus", "r~ of the episodes"))
 
 
-def read(run: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
-    path = run / "logs" / "scalars" / f"{name}.csv"
-    if not path.exists():
-        return np.zeros(0), np.zeros(0)
-    with open(path) as f:
-        rows = [(float(a), float(b)) for a, b in csv.reader(f)]
-    rows.sort()
-    return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+def series(rows: list[dict[str, float]], name: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(frames, values)`` of one scalar from a run's :func:`~laqbl_rl.sweep.results.read_curve` rows."""
+    pts = [(r["frames"], r[name]) for r in rows if name in r]
+    return np.array([x for x, _ in pts], dtype=float), np.array([y for _, y in pts], dtype=float)
 
 
 def smooth(y: np.ndarray, k: int) -> np.ndarray:
@@ -54,13 +51,14 @@ def main(argv=None) -> int:
         folder = args.runs / ("ladder" if tag == "default" else f"ladder_{tag}")  # the lever-less runs: runs/ladder
         runs = sorted(folder.glob(f"ladder{args.rung}_*_seed*"))
         runs = [r for r in runs if r.is_dir()]
+        logs = [(run, read_curve(run)[1]) for run in runs]  # each run's CSV logs, read once
         found += len(runs)
         axes[0, j].set_title(f"{tag} ({len(runs)} seeds)", fontsize=9)
         for i, (name, label) in enumerate(ROWS):
             ax = axes[i, j]
             curves = []
-            for run in runs:
-                x, y = read(run, name)
+            for run, rows in logs:
+                x, y = series(rows, name)
                 if len(y) == 0:
                     continue
                 k = min(args.smooth, len(y))

@@ -171,7 +171,7 @@ class StepOutcome:
 
 def annealed_bonus(frames: int, bonus: float, start: float | None = None, anneal_frames: int = 0) -> float:
     """The r~ of an episode that starts after ``frames`` env frames of training, under the bonus schedule
-    (beyond the paper, which keeps r~ fixed; README "The ladder over seeds")::
+    (beyond the paper, which keeps r~ fixed; README "The bonus schedule")::
 
         r~(f) = start + (bonus - start) * min(f / anneal_frames, 1)
 

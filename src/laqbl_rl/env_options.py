@@ -50,7 +50,7 @@ class EnvOptions:
     p_low: float = 0.5  #: the Beginner's
     query_failure_prob: float = 0.1  #: a query on an empty cell ends the episode with this probability
     bonus: float = 0.4  #: r~, paid when the truth completes the uncertain disjunct
-    #: the bonus schedule (beyond the paper, which keeps r~ fixed: README "The ladder over seeds"): r~ of the
+    #: the bonus schedule (beyond the paper, which keeps r~ fixed: README "The bonus schedule"): r~ of the
     #: episodes of training starts at bonus_start and goes linearly to bonus over bonus_anneal_frames frames
     #: (belief.annealed_bonus); None: bonus throughout. Evaluation pays bonus.
     bonus_start: float | None = None
@@ -59,7 +59,7 @@ class EnvOptions:
     max_nodes: int = 64  #: N, the node cap of a formula graph
     new_map_each_episode: bool = False  #: grid: a new map at every reset (the pipe layout is fixed)
     #: grid: start each episode on a uniformly drawn empty cell instead of the centre (exploring starts, beyond
-    #: the paper: README "The ladder over seeds"); evaluation keeps the centre unless asked
+    #: the paper: README "Ladder, rung 1, over seeds and maps"); a checkpoint's evaluation starts at the centre
     random_start: bool = False
 
 

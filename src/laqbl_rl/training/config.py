@@ -78,7 +78,7 @@ class OptimConfig:
 @dataclass
 class ModelConfig:
     #: append the belief's largest weight to each policy's features (beyond the paper's Eq. 4: README,
-    #: "The ladder over seeds"); false: the paper's trunk concat(CNN(s), e_b)
+    #: "Ladder, rung 1, over seeds and maps"); false: the paper's trunk concat(CNN(s), e_b)
     belief_confidence: bool = False
 
 
