@@ -324,9 +324,11 @@ def test_browser_answers_two_queries_and_the_belief_follows_eq2(tmp_path):
             wait.until(pending(2))
             viewport.send_keys("4")  # key 4: "probably abnormal"
             wait.until(lambda d: d.find_element(By.ID, "done").text == "yes")
-            rows = driver.find_elements(By.CSS_SELECTOR, "#belief tbody tr")
-            shown = {r.get_attribute("data-formula"): float(r.get_attribute("data-weight")) for r in rows}
-            log = [li.text for li in driver.find_elements(By.CSS_SELECTOR, "#answer-log li")]
+            # the page re-renders its tables while it polls: read each inside the wait, which retries a read
+            # that met a replaced (stale) element
+            shown = wait.until(lambda d: {r.get_attribute("data-formula"): float(r.get_attribute("data-weight"))
+                                          for r in d.find_elements(By.CSS_SELECTOR, "#belief tbody tr")} or None)
+            log = wait.until(lambda d: [li.text for li in d.find_elements(By.CSS_SELECTOR, "#answer-log li")] or None)
             task = driver.find_element(By.ID, "task").text
             assert driver.find_element(By.ID, "ended-by").text.startswith("step limit")
         finally:
