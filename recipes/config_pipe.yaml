@@ -50,6 +50,8 @@ loss:
   normalize_advantage: false
   epochs: 4
   minibatch_size: 256
+  query_normalize_advantage: null  # the query policy's own (null: as the action policy's; beyond the paper)
+  query_entropy_coeff: null
 
 optim:
   lr: 0.0003

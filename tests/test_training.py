@@ -668,3 +668,65 @@ def test_ppo_loss_without_advantages_is_an_error(tmp_path):
     td = env.rollout(4, models.policy)
     with pytest.raises(RuntimeError, match="action_advantage"):
         ln.loss(ln.trunk(td.reshape(-1)))
+
+
+def test_advantages_from_the_critic_on_own_steps_equal_those_from_every_step(tmp_path):
+    """trainer._advantages runs each critic only on its actor's own steps (the others' values are never
+    read by decision_point_gae): the advantages and targets on the actor's decisions are those of the
+    critic run on the whole batch, and the minibatch entries are enough for the PPO loss."""
+    from laqbl_rl.training import trainer as tm
+    from laqbl_rl.training.advantage import decision_point_gae
+
+    cfg = from_dict({"env": {"num_envs": 4}, "logger": {"log_dir": str(tmp_path)}})
+    env = tm.make_env_for(cfg, 4, 0, map_seed=0)
+    models = tm.build_models(cfg, env)
+    with torch.no_grad():  # as a collector does
+        batch = env.rollout(48, models.policy, break_when_any_done=False)
+    for ln in tm._make_learners(cfg, models):
+        with torch.no_grad():  # the reference: V on every step, then the same GAE
+            value = ln.value(batch.reshape(-1).clone()).get(f"{ln.key}_value").reshape(4, 48)
+            last = batch[:, -1].get("next").clone()
+            next_value = ln.value(last).get(f"{ln.key}_value").reshape(4)
+        own = batch.get("phase") == ln.phase
+        next_own = batch.get(("next", "phase"))[:, -1] == ln.phase
+        adv, target, valid = decision_point_gae(
+            batch.get(("next", "reward")).reshape(4, 48), batch.get(("next", "done")).reshape(4, 48), own, value,
+            next_value, next_own, cfg.loss.gamma, cfg.loss.lmbda, cfg.loss.discount)
+        mask = tm._advantages(batch, ln, cfg)
+        assert torch.equal(mask, own & valid) and mask.sum() > 10
+        torch.testing.assert_close(batch.get(f"{ln.key}_advantage").squeeze(-1)[mask], adv[mask])
+        torch.testing.assert_close(batch.get(f"{ln.key}_value_target").squeeze(-1)[mask], target[mask])
+        data = batch.select(*tm._minibatch_keys(ln))[mask]
+        assert "next" not in data.keys() or set(data.get("next").keys()) <= {"reward", "done", "terminated"}
+        terms = ln.loss(ln.trunk(data[:16]))
+        assert torch.isfinite(terms["loss_objective"]) and torch.isfinite(terms["loss_critic"])
+
+
+def test_query_actor_gets_its_own_entropy_and_normalisation_when_set(tmp_path):
+    """loss.query_entropy_coeff / loss.query_normalize_advantage reach the query actor's ClipPPOLoss only;
+    null (the default) gives both actors the shared loss settings."""
+    from laqbl_rl.training import trainer as tm
+
+    def learners(**loss):
+        cfg = from_dict({"env": {"num_envs": 2}, "loss": {"normalize_advantage": True, **loss},
+                         "logger": {"log_dir": str(tmp_path)}})
+        env = tm.make_env_for(cfg, 2, 0)
+        return {ln.key: ln.loss for ln in tm._make_learners(cfg, tm.build_models(cfg, env))}
+
+    same = learners()
+    assert [float(same[k].entropy_coeff) for k in ("action", "query")] == pytest.approx([0.01, 0.01])
+    assert same["action"].normalize_advantage and same["query"].normalize_advantage
+    own = learners(query_entropy_coeff=0.05, query_normalize_advantage=False)
+    assert float(own["action"].entropy_coeff) == pytest.approx(0.01) and own["action"].normalize_advantage
+    assert float(own["query"].entropy_coeff) == pytest.approx(0.05) and not own["query"].normalize_advantage
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"loss": {"query_entropy_coeff": -0.1}}, "loss.query_entropy_coeff must be >= 0"),
+    ({"loss": {"entropy_coeff": -0.1}}, "loss.entropy_coeff must be >= 0"),
+    ({"loss": {"query_normalize_advantage": "yes"}}, "loss.query_normalize_advantage must be true/false"),
+    ({"method": "regular_query", "loss": {"query_entropy_coeff": 0.05}}, "has no query policy"),
+])
+def test_config_query_actor_settings_are_checked(data, message):
+    with pytest.raises(ConfigError, match=message):
+        from_dict(data)

@@ -66,6 +66,10 @@ class LossConfig:
     normalize_advantage: bool = False
     epochs: int = 4
     minibatch_size: int = 256
+    #: the query actor pi^q's own value of these two (null: the same as the action actor's, the paper: one
+    #: PPO setting for both); beyond the paper (README, "Per-actor settings of the query policy")
+    query_normalize_advantage: bool | None = None
+    query_entropy_coeff: float | None = None
 
 
 @dataclass
@@ -186,6 +190,16 @@ class TrainConfig:
             raise ConfigError(f"loss.gamma must be in (0, 1], got {self.loss.gamma}")
         if not 0.0 <= self.loss.lmbda <= 1.0:
             raise ConfigError(f"loss.lmbda must be in [0, 1], got {self.loss.lmbda}")
+        for name in ("entropy_coeff", "query_entropy_coeff"):
+            value = getattr(self.loss, name)
+            if value is not None and value < 0:
+                raise ConfigError(f"loss.{name} must be >= 0 (a weight on the entropy bonus), got {value}")
+        from ..methods import method_spec
+
+        if (self.loss.query_normalize_advantage is not None or self.loss.query_entropy_coeff is not None) and \
+                not method_spec(self.method).query_policy:
+            raise ConfigError(f"loss.query_normalize_advantage / loss.query_entropy_coeff set the query policy's "
+                              f"PPO, and method={self.method!r} has no query policy; leave them null")
         if self.logger.backend not in ("csv", "tensorboard", "none"):
             raise ConfigError(f"logger.backend={self.logger.backend!r}: choose csv, tensorboard or none")
         return self
@@ -229,7 +243,7 @@ def _build(cls, data: dict[str, Any], path: str):
         if is_dataclass(default):
             kwargs[name] = _build(type(default), value, f"{path}.{name}" if path else name)
         elif default is None:  # an optional setting ("float | None"): null, or a value of the annotated type
-            typ = {"float": float, "int": int, "str": str}[str(known[name].type).split("|")[0].strip()]
+            typ = {"float": float, "int": int, "str": str, "bool": bool}[str(known[name].type).split("|")[0].strip()]
             kwargs[name] = None if value is None else _coerce(value, typ, f"{path}.{name}" if path else name)
         else:
             kwargs[name] = _coerce(value, type(default), f"{path}.{name}" if path else name)

@@ -84,14 +84,28 @@ class AdvantageRequired:
                            "(trainer._advantages) before the PPO loss; ClipPPOLoss's own GAE is not used here")
 
 
+def actor_loss_settings(cfg: TrainConfig, key: str) -> tuple[float, bool]:
+    """``(entropy_coeff, normalize_advantage)`` of the actor on action key ``key``: ``loss.entropy_coeff`` and
+    ``loss.normalize_advantage``, except where ``loss.query_entropy_coeff`` / ``loss.query_normalize_advantage``
+    set the query actor's own."""
+    entropy, normalize = cfg.loss.entropy_coeff, cfg.loss.normalize_advantage
+    if key == keys.QUERY:
+        if cfg.loss.query_entropy_coeff is not None:
+            entropy = cfg.loss.query_entropy_coeff
+        if cfg.loss.query_normalize_advantage is not None:
+            normalize = cfg.loss.query_normalize_advantage
+    return entropy, normalize
+
+
 def _make_learners(cfg: TrainConfig, models: AgentModels) -> list[_Learner]:
     out = []
     for key, phase in models.phases.items():
         policy = models.policies[key]
+        entropy_coeff, normalize = actor_loss_settings(cfg, key)
         loss = ClipPPOLoss(policy.get_policy_head(), policy.get_value_head(), clip_epsilon=cfg.loss.clip_epsilon,
-                           entropy_coeff=cfg.loss.entropy_coeff, critic_coeff=cfg.loss.critic_coeff,
+                           entropy_coeff=entropy_coeff, critic_coeff=cfg.loss.critic_coeff,
                            loss_critic_type="l2", clip_value=cfg.loss.clip_epsilon if cfg.loss.clip_value else None,
-                           normalize_advantage=cfg.loss.normalize_advantage)
+                           normalize_advantage=normalize)
         loss.set_keys(action=key, sample_log_prob=f"{key}_log_prob", value=f"{key}_value",
                       advantage=f"{key}_advantage", value_target=f"{key}_value_target")
         loss.value_estimator = AdvantageRequired(key)  # never ClipPPOLoss's own GAE
@@ -105,22 +119,49 @@ def _make_learners(cfg: TrainConfig, models: AgentModels) -> list[_Learner]:
 @torch.no_grad()
 def _advantages(batch, ln: _Learner, cfg: TrainConfig) -> torch.Tensor:
     """Decision-point GAE for one actor: writes ``<key>_value`` / ``_advantage`` / ``_value_target`` into
-    ``batch`` [B,T] and returns the mask of this actor's usable decisions."""
+    ``batch`` [B,T] and returns the mask of this actor's usable decisions.
+
+    The critic runs on this actor's own steps only (``decision_point_gae`` reads V on own steps alone;
+    ``<key>_value`` is 0 elsewhere), and on the trunk's input keys only."""
     b, t = batch.shape
-    value = ln.value(batch.reshape(-1)).get(f"{ln.key}_value").reshape(b, t)
-    last = batch[:, -1].get("next").clone(False)
-    next_value = ln.value(last).get(f"{ln.key}_value").reshape(b)
     if ln.phase is None:
         own, next_own = torch.ones(b, t, dtype=torch.bool), torch.ones(b, dtype=torch.bool)
     else:
-        own, next_own = batch.get(keys.PHASE) == ln.phase, last.get(keys.PHASE) == ln.phase
+        own, next_own = batch.get(keys.PHASE) == ln.phase, _last_phase(batch) == ln.phase
+    value_key = f"{ln.key}_value"
+    inputs = batch.select(*ln.trunk.in_keys)
+    rows = own.reshape(-1).nonzero().squeeze(-1)
+    value = torch.zeros(b * t)
+    if rows.numel():
+        value[rows] = ln.value(inputs.reshape(-1)[rows]).get(value_key).reshape(-1)
+    value = value.reshape(b, t)
+    last = batch[:, -1].get("next").select(*ln.trunk.in_keys)
+    next_value = torch.zeros(b)
+    if next_own.any():
+        next_value[next_own] = ln.value(last[next_own]).get(value_key).reshape(-1)
     adv, target, valid = decision_point_gae(
         batch.get(("next", keys.REWARD)).reshape(b, t), batch.get(("next", keys.DONE)).reshape(b, t), own, value,
         next_value, next_own, cfg.loss.gamma, cfg.loss.lmbda, cfg.loss.discount)
-    batch.set(f"{ln.key}_value", value.unsqueeze(-1))
+    batch.set(value_key, value.unsqueeze(-1))
     batch.set(f"{ln.key}_advantage", adv.unsqueeze(-1))
     batch.set(f"{ln.key}_value_target", target.unsqueeze(-1))
     return own & valid
+
+
+def _last_phase(batch) -> torch.Tensor:
+    """The phase of each env row's last next-state, ``[B]``."""
+    return batch.get(("next", keys.PHASE))[:, -1]
+
+
+def _minibatch_keys(ln: _Learner) -> list:
+    """What one PPO minibatch of ``ln`` reads: the trunk's inputs, the loss's (its features are written by
+    the trunk) and the three entries of :func:`_advantages`. Indexing only these (not the collector's
+    ~60 entries, ``next`` included) is most of the cost of cutting minibatches."""
+    feats = [k for k in ln.trunk.out_keys]
+    wanted = [*ln.trunk.in_keys, *(k for k in ln.loss.in_keys if k not in feats and
+                                   not (isinstance(k, tuple) and k[-1] in feats)),
+              f"{ln.key}_value", f"{ln.key}_advantage", f"{ln.key}_value_target"]
+    return list(dict.fromkeys(wanted))
 
 
 _TERMS = ("loss_objective", "loss_critic", "loss_entropy", "entropy", "clip_fraction", "kl_approx")
@@ -132,7 +173,8 @@ def ppo_step(batch, learners: list[_Learner], cfg: TrainConfig) -> dict[str, dic
     Returns the mean of the loss terms per actor."""
     out = {}
     for ln in learners:
-        data = batch[_advantages(batch, ln, cfg)]  # this actor's own, complete decisions
+        mask = _advantages(batch, ln, cfg)
+        data = batch.select(*_minibatch_keys(ln))[mask]  # this actor's own, complete decisions
         sums, count = dict.fromkeys(_TERMS + ("grad_norm",), 0.0), 0
         adv = data.get(f"{ln.key}_advantage")  # its scale against the entropy bonus: README, "Training"
         stats = {"advantage_std": float(adv.std()) if adv.numel() > 1 else 0.0,
