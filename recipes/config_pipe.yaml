@@ -60,6 +60,7 @@ optim:
 
 model:
   belief_confidence: false  # append max_psi b(psi) to the policies' features (beyond the paper)
+  top_branch_feature: false  # append the heaviest branch's own embedding f(x_top) next to e_b (beyond the paper)
 
 logger:
   backend: csv          # csv | tensorboard | none

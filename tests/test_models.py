@@ -345,3 +345,42 @@ def test_belief_confidence_feature_is_the_largest_filled_weight():
     cfg = from_dict({"env": {"num_envs": 2}, "model": {"belief_confidence": True}})
     models = build_models(cfg, make_env_for(cfg, 2, 0))
     assert all(p.module[0].module.belief_confidence for p in models.policies.values())
+
+
+def test_top_branch_feature_is_the_heaviest_filled_slots_own_embedding():
+    """model.top_branch_feature: the embedding's output gains f(x_top), the readout of the heaviest filled
+    slot's formula (masked slots ignored whatever they hold; ties: the first slot); its first half is Eq. 4's
+    e_b unchanged; gradients reach the R-GCN through both halves; a sample without a filled slot gets f(0);
+    the config key reaches the models and widens the trunk."""
+    from laqbl_rl.models.actor_critic import StateBeliefEncoder
+    from laqbl_rl.training import from_dict
+    from laqbl_rl.training.build import build_models, make_env_for
+
+    torch.manual_seed(0)
+    paper = BeliefLTLEmbedding(VOCAB)
+    top = BeliefLTLEmbedding(VOCAB, top_branch=True)
+    top.load_state_dict(paper.state_dict())  # the option adds no parameter
+    tokens, parents, edge_types, weights, mask = fake_beliefs((9,), k=5, seed=7)
+    perm = torch.tensor([3, 0, 4, 1, 2])  # heaviest slots not first
+    tokens, parents, edge_types, weights, mask = (x[:, perm] for x in (tokens, parents, edge_types, weights, mask))
+    weights = torch.where(mask, weights, torch.full_like(weights, 9.0))  # junk in masked slots
+    weights[0] = torch.where(mask[0], torch.full_like(weights[0], 0.5), weights[0])  # a tie
+    mask[1] = False  # no filled slot
+    out = top(tokens, parents, edge_types, weights, mask)
+    assert top.out_features == 64 == out.shape[-1]
+    torch.testing.assert_close(out[:, :32], paper(tokens, parents, edge_types, weights, mask))
+    for s in range(9):
+        if not mask[s].any():
+            torch.testing.assert_close(out[s, 32:], top.readout.bias)
+            continue
+        filled = [j for j in range(5) if mask[s, j]]
+        j = max(filled, key=lambda j: (float(weights[s, j]), -j))  # heaviest, first on ties
+        want = top.readout(top.gnn(to_pyg_batch(tokens[s, j][None], parents[s, j][None], edge_types[s, j][None])))[0]
+        torch.testing.assert_close(out[s, 32:], want, atol=1e-5, rtol=1e-5)
+    out[:, 32:].sum().backward()
+    assert top.gnn.conv.weight.grad is not None and top.gnn.conv.weight.grad.abs().sum() > 0
+    cfg = from_dict({"env": {"num_envs": 2}, "model": {"top_branch_feature": True}})
+    models = build_models(cfg, make_env_for(cfg, 2, 0))
+    trunks = [p.module[0].module for p in models.policies.values()]
+    assert all(isinstance(t, StateBeliefEncoder) and t.belief_embedding.top_branch for t in trunks)
+    assert all(t.out_features == t.state_encoder.out_features + 64 for t in trunks)

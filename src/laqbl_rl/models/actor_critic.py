@@ -125,6 +125,7 @@ def make_actor_critic(
     critic_hidden: Sequence[int] = (64, 64),
     ltl2action_init: bool = True,
     belief_confidence: bool = False,
+    top_branch_feature: bool = False,
     spec=None,
 ) -> ActorValueOperator:
     """One policy ``pi(a | s, e_b)`` and its value function on one trunk, as TorchRL's
@@ -144,9 +145,12 @@ def make_actor_critic(
         ltl2action_init: re-initialise every Linear/Embedding with :func:`ltl2action_init_`.
         belief_confidence: append the belief's largest weight to the trunk's features (beyond the paper:
             :class:`StateBeliefEncoder`).
+        top_branch_feature: the belief embedding also outputs the heaviest branch's own embedding ``f(x_top)``
+            (beyond the paper: :class:`~laqbl_rl.models.BeliefLTLEmbedding` ``top_branch``).
         spec: optional action spec for the ``ProbabilisticActor``.
     """
-    embedding = BeliefLTLEmbedding(vocab_size, hidden=gnn_hidden, out=embedding_dim, layers=gnn_layers)
+    embedding = BeliefLTLEmbedding(vocab_size, hidden=gnn_hidden, out=embedding_dim, layers=gnn_layers,
+                                   top_branch=top_branch_feature)
     trunk_net = StateBeliefEncoder(state_encoder_factory(), embedding, belief_confidence)
     actor_net = _mlp(trunk_net.out_features, actor_hidden, n_actions, nn.ReLU)
     critic_net = _mlp(trunk_net.out_features, critic_hidden, 1, nn.Tanh)

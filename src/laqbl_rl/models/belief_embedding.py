@@ -62,18 +62,26 @@ class BeliefLTLEmbedding(nn.Module):
     ``mask == False`` are ignored whatever they hold; a filled slot must hold a graph (root not PAD).
     A sample with no filled slot gets ``f(0)``. The weights are used as given (not renormalised).
 
+    ``top_branch=True`` (beyond the paper) appends ``f(x_top)``, the readout of the heaviest filled slot's
+    root feature (ties: the first such slot, which the belief transform fills heaviest first, ties by text),
+    so the output is ``[*L, 2 * out]``: ``e_b`` and the most likely branch's own embedding, LTL2Action's
+    input. Eq. 4's ``e_b`` mixes the branches by weight, so two Expert readings of one task (0.95/0.05 and
+    0.05/0.95) differ by 0.9 (f(x_1) - f(x_2)) in it, while ``f(x_top)`` names the branch to follow outright.
+
     Args:
         vocab_size: ``FormulaVocabulary.size``.
         hidden: R-GCN width (32).
         out: embedding width (32).
         layers: R-GCN rounds (8).
+        top_branch: also output ``f(x_top)`` (above).
     """
 
-    def __init__(self, vocab_size: int, hidden: int = 32, out: int = 32, layers: int = 8):
+    def __init__(self, vocab_size: int, hidden: int = 32, out: int = 32, layers: int = 8, top_branch: bool = False):
         super().__init__()
         self.gnn = RGCNRootEncoder(vocab_size, hidden=hidden, layers=layers)
         self.readout = nn.Linear(hidden, out)
-        self.out_features = int(out)
+        self.top_branch = bool(top_branch)
+        self.out_features = int(out) * (2 if self.top_branch else 1)
 
     def root_features(
         self, tokens: torch.Tensor, parents: torch.Tensor, edge_types: torch.Tensor
@@ -89,7 +97,7 @@ class BeliefLTLEmbedding(nn.Module):
         weights: torch.Tensor,
         mask: torch.Tensor,
     ) -> torch.Tensor:
-        """Returns ``e_b``, float ``[*L, out]``."""
+        """Returns ``e_b``, float ``[*L, out]`` (``[*L, 2 * out]``: ``e_b`` then ``f(x_top)``, with ``top_branch``)."""
         if weights.dim() < 1 or mask.shape != weights.shape:
             raise ValueError(f"weights {tuple(weights.shape)} and mask {tuple(mask.shape)} must be [*L, K]")
         if tokens.dim() != weights.dim() + 1 or tokens.shape[:-1] != weights.shape:
@@ -102,6 +110,7 @@ class BeliefLTLEmbedding(nn.Module):
         slots = mask.reshape(-1).nonzero().squeeze(-1)  # flat (sample, slot) ids of the filled slots
         pooled = torch.zeros(num_samples, self.gnn.out_features, device=weights.device,
                              dtype=self.readout.weight.dtype)  # fmt: skip
+        top = pooled  # x_top per sample (0 where no slot is filled)
         if slots.numel() > 0:
             u_tok, u_par, u_et, inverse = unique_graphs(
                 tokens.reshape(-1, n)[slots], parents.reshape(-1, n)[slots], edge_types.reshape(-1, n)[slots]
@@ -109,4 +118,14 @@ class BeliefLTLEmbedding(nn.Module):
             x = self.root_features(u_tok, u_par, u_et)  # [U, hidden]: one pass per unique graph
             w = weights.reshape(-1)[slots].to(x.dtype).unsqueeze(-1)
             pooled = pooled.index_add(0, torch.div(slots, k, rounding_mode="floor"), x.index_select(0, inverse) * w)
-        return self.readout(pooled).reshape(*lead, self.out_features)
+            if self.top_branch:
+                flat_mask = mask.reshape(num_samples, k)
+                heaviest = weights.reshape(num_samples, k).masked_fill(~flat_mask, float("-inf")).argmax(-1)
+                has = flat_mask.any(-1).nonzero().squeeze(-1)
+                # the heaviest slot's flat id, found among the filled slots (nonzero() lists them in order)
+                at = torch.searchsorted(slots, has * k + heaviest.index_select(0, has))
+                top = top.index_add(0, has, x.index_select(0, inverse.index_select(0, at)))
+        e_b = self.readout(pooled)
+        if self.top_branch:
+            e_b = torch.cat([e_b, self.readout(top)], dim=-1)
+        return e_b.reshape(*lead, self.out_features)

@@ -84,6 +84,9 @@ class ModelConfig:
     #: append the belief's largest weight to each policy's features (beyond the paper's Eq. 4: README,
     #: "Ladder, rung 1, over seeds and maps"); false: the paper's trunk concat(CNN(s), e_b)
     belief_confidence: bool = False
+    #: also feed each policy the heaviest belief branch's own embedding f(x_top) next to e_b (beyond the paper:
+    #: README, "The most likely branch's embedding"); false: the paper's e_b alone
+    top_branch_feature: bool = False
 
 
 @dataclass

@@ -1,0 +1,90 @@
+"""Why does a checkpoint's episode end on a believed branch that the truth did not take?
+
+Runs ``--episodes`` evaluation episodes (test seed ``--seed``, the checkpoint's env settings, ``--p-expert``,
+default 1.0: an Expert only) and, for each *wrong-branch* end (a branch of the belief completed, the truth
+did not, reward 0: the termination rule of README "Semantics"), looks at the belief just before that step
+and at the propositions of the cell where the agent queried:
+
+* ``dominant_helped``: the query there progressed the heaviest branch (its formula changed), i.e. a query
+  policy that queries only where the most likely branch moves on would also have queried there;
+* ``dominant_not_helped``: it did not: the query only served branches of lower weight, one of which then
+  completed. A query policy that skipped such cells would not have ended these episodes.
+
+Prints a JSON summary (counts, shares of all episodes, the mean weight of the completed branches) and, with
+``--examples N``, N example ends (cell propositions, the belief before the step, the completed branches).
+
+    .venv/bin/python scripts/wrong_branch_ends.py --checkpoint docs/checkpoints/fig3b_ours_seed0.pt --episodes 500
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+
+import torch
+
+from laqbl_rl.ltl import TRUE, progress
+from laqbl_rl.training.checkpoint import load_policy_for_eval
+from laqbl_rl.transforms.belief_progression import BeliefProgression
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--episodes", type=int, default=500)
+    p.add_argument("--seed", type=int, default=10000)
+    p.add_argument("--p-expert", type=float, default=1.0)
+    p.add_argument("--num-envs", type=int, default=16)
+    p.add_argument("--examples", type=int, default=0)
+    args = p.parse_args()
+    if args.episodes < 1 or args.num_envs < 1:
+        p.error("--episodes and --num-envs must be >= 1")
+    torch.set_num_threads(1)
+    env, policy, _info = load_policy_for_eval(args.checkpoint, None, args.num_envs, args.seed, p_expert=args.p_expert)
+    progression = next((t for t in env.transform if isinstance(t, BeliefProgression)), None)
+    if progression is None or progression.most_likely:
+        p.error(f"{args.checkpoint}: its method keeps no belief over branches (most likely progression or none)")
+    props = progression.propositions
+    counts, weights, examples = Counter(), [], []
+    episodes = 0
+    td = env.reset()
+    with torch.no_grad():
+        while episodes < args.episodes:
+            before = [ep.belief.branches() for ep in progression.episodes]  # (psi, u, b), heaviest first
+            td, next_root = env.step_and_maybe_reset(policy(td))
+            nxt = td.get("next")
+            for i in nxt.get("done").reshape(-1).nonzero().reshape(-1).tolist():
+                if episodes >= args.episodes:
+                    break
+                episodes += 1
+                if bool(nxt.get("success")[i]):
+                    counts["truth_completed"] += 1
+                    continue
+                if bool(nxt.get("query_failed")[i]) or bool(nxt.get("truncated").reshape(-1)[i]):
+                    counts["query_failure_or_timeout"] += 1
+                    continue
+                cell = frozenset(q for q, on in zip(props, nxt.get("labels")[i].tolist()) if on)
+                dominant = before[i][0][0]
+                helped = progress(dominant, cell) is not dominant
+                counts["dominant_helped" if helped else "dominant_not_helped"] += 1
+                completed = [(str(f), round(w, 3)) for f, _u, w in before[i] if progress(f, cell) is TRUE]
+                weights.append(sum(w for _f, w in completed))
+                if len(examples) < args.examples:
+                    examples.append({"cell": sorted(cell), "belief": [(str(f), round(w, 3)) for f, _u, w in before[i]],
+                                     "completed": completed})
+            td = next_root
+    wrong = counts["dominant_helped"] + counts["dominant_not_helped"]
+    out = {"checkpoint": args.checkpoint, "episodes": episodes, "p_expert": args.p_expert, "seed": args.seed,
+           **{k: counts[k] for k in ("truth_completed", "query_failure_or_timeout", "dominant_helped",
+                                     "dominant_not_helped")},
+           "wrong_branch_share": wrong / episodes,
+           "dominant_not_helped_share_of_wrong": counts["dominant_not_helped"] / wrong if wrong else 0.0,
+           "completed_weight_mean": sum(weights) / len(weights) if weights else 0.0}
+    print(json.dumps(out, indent=1))
+    for e in examples:
+        print(json.dumps(e))
+
+
+if __name__ == "__main__":
+    main()
