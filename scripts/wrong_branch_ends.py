@@ -1,9 +1,10 @@
 """Why does a checkpoint's episode end on a believed branch that the truth did not take?
 
 Runs ``--episodes`` evaluation episodes (test seed ``--seed``, the checkpoint's env settings, ``--p-expert``,
-default 1.0: an Expert only) and, for each *wrong-branch* end (a branch of the belief completed, the truth
-did not, reward 0: the termination rule of README "Semantics"), looks at the belief just before that step
-and at the propositions of the cell where the agent queried:
+default 1.0: an Expert only; each of the ``--num-envs`` envs runs an equal quota, as ``laqbl_rl.evaluate``
+does, so short episodes are not over-counted) and, for each *wrong-branch* end (a branch of the belief
+completed, the truth did not, reward 0: the termination rule of README "Semantics"), looks at the belief
+just before that step and at the propositions of the cell where the agent queried:
 
 * ``dominant_helped``: the query there progressed the heaviest branch (its formula changed), i.e. a query
   policy that queries only where the most likely branch moves on would also have queried there;
@@ -47,17 +48,18 @@ def main() -> None:
         p.error(f"{args.checkpoint}: its method keeps no belief over branches (most likely progression or none)")
     props = progression.propositions
     counts, weights, examples = Counter(), [], []
-    episodes = 0
+    quota = -(-args.episodes // args.num_envs)
+    done_per_env = [0] * args.num_envs
     td = env.reset()
     with torch.no_grad():
-        while episodes < args.episodes:
+        while min(done_per_env) < quota:
             before = [ep.belief.branches() for ep in progression.episodes]  # (psi, u, b), heaviest first
             td, next_root = env.step_and_maybe_reset(policy(td))
             nxt = td.get("next")
             for i in nxt.get("done").reshape(-1).nonzero().reshape(-1).tolist():
-                if episodes >= args.episodes:
-                    break
-                episodes += 1
+                if done_per_env[i] >= quota:
+                    continue
+                done_per_env[i] += 1
                 if bool(nxt.get("success")[i]):
                     counts["truth_completed"] += 1
                     continue
@@ -74,6 +76,7 @@ def main() -> None:
                     examples.append({"cell": sorted(cell), "belief": [(str(f), round(w, 3)) for f, _u, w in before[i]],
                                      "completed": completed})
             td = next_root
+    episodes = sum(done_per_env)
     wrong = counts["dominant_helped"] + counts["dominant_not_helped"]
     out = {"checkpoint": args.checkpoint, "episodes": episodes, "p_expert": args.p_expert, "seed": args.seed,
            **{k: counts[k] for k in ("truth_completed", "query_failure_or_timeout", "dominant_helped",

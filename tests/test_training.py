@@ -730,3 +730,20 @@ def test_query_actor_gets_its_own_entropy_and_normalisation_when_set(tmp_path):
 def test_config_query_actor_settings_are_checked(data, message):
     with pytest.raises(ConfigError, match=message):
         from_dict(data)
+
+
+def test_wrong_branch_ends_script_accounts_for_every_episode(tiny_checkpoint):
+    """scripts/wrong_branch_ends.py: every episode of each env's quota is counted once, in exactly one of
+    the end kinds, and the shares follow from the counts."""
+    res = _run([REPO / "scripts" / "wrong_branch_ends.py", "--checkpoint", tiny_checkpoint, "--episodes", 12,
+                "--num-envs", 4, "--seed", 123])
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout[: res.stdout.index("\n}") + 2])
+    kinds = ("truth_completed", "query_failure_or_timeout", "dominant_helped", "dominant_not_helped")
+    assert out["episodes"] == 12 == sum(out[k] for k in kinds)
+    wrong = out["dominant_helped"] + out["dominant_not_helped"]
+    assert out["wrong_branch_share"] == pytest.approx(wrong / 12)
+    share = out["dominant_not_helped"] / wrong if wrong else 0.0
+    assert out["dominant_not_helped_share_of_wrong"] == pytest.approx(share)
+    bad = _run([REPO / "scripts" / "wrong_branch_ends.py", "--checkpoint", tiny_checkpoint, "--episodes", 0])
+    assert bad.returncode == 2 and "--episodes" in bad.stderr
