@@ -9,6 +9,7 @@ seed: 0
 method: ours            # ours | ltl2action | regular_query | query_action
 threads: 1              # torch intra-op threads
 resume: false           # continue from <logger.log_dir>/<run name>/checkpoint.pt
+init_from: ""           # warm start from another run's checkpoint.pt (same method/env/model; README, "Training")
 
 env:
   name: pipe

@@ -747,3 +747,32 @@ def test_wrong_branch_ends_script_accounts_for_every_episode(tiny_checkpoint):
     assert out["dominant_not_helped_share_of_wrong"] == pytest.approx(share)
     bad = _run([REPO / "scripts" / "wrong_branch_ends.py", "--checkpoint", tiny_checkpoint, "--episodes", 0])
     assert bad.returncode == 2 and "--episodes" in bad.stderr
+
+
+def test_init_from_warm_starts_a_new_run_and_refuses_other_models(tmp_path, tiny_checkpoint):
+    """init_from: a new run starts from the checkpoint's weights (with lr 0 they stay exactly those) and its
+    own frame count; a checkpoint of other model settings or a missing file is refused before the run
+    folder exists; a resumed run keeps its own weights."""
+    src = torch.load(tiny_checkpoint, map_location="cpu", weights_only=False)
+    init = tmp_path / "init.pt"
+    save_checkpoint(init, src)
+    base = {**TINY, "optim": {"lr": 0.0}, "init_from": str(init),
+            "logger": {**TINY["logger"], "log_dir": str(tmp_path), "exp_name": "warm"}}
+    train(from_dict(base))
+    warm = torch.load(tmp_path / "warm" / "checkpoint.pt", map_location="cpu", weights_only=False)
+    assert warm["frames"] == 2048 and warm["updates"] == 2  # its own count, not the source's
+    assert warm["models"].keys() == src["models"].keys()
+    assert all(torch.equal(warm["models"][k], src["models"][k]) for k in src["models"])
+    other = {**base, "model": {"top_branch_feature": True}, "logger": {**base["logger"], "exp_name": "other"}}
+    with pytest.raises(ConfigError, match="model.top_branch_feature: checkpoint False, this run True"):
+        train(from_dict(other))
+    assert not (tmp_path / "other").exists()
+    with pytest.raises(ConfigError, match="init_from=.*no such checkpoint file"):
+        from_dict({**base, "init_from": str(tmp_path / "missing.pt")})
+    # resuming: the run's own checkpoint, not init_from (changed meanwhile), gives the weights
+    save_checkpoint(init, {**src, "models": {k: v + 1.0 if v.is_floating_point() else v
+                                             for k, v in src["models"].items()}})
+    train(from_dict({**base, "resume": True, "collector": {**TINY["collector"], "total_frames": 3072}}))
+    resumed = torch.load(tmp_path / "warm" / "checkpoint.pt", map_location="cpu", weights_only=False)
+    assert resumed["frames"] == 3072
+    assert all(torch.equal(resumed["models"][k], src["models"][k]) for k in src["models"])

@@ -11,6 +11,7 @@ what it meant in LTL2Action (one decision per move). :func:`from_dict` rejects a
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from pathlib import Path
 from typing import Any
 
 from ..env_options import PipeOptions
@@ -108,6 +109,10 @@ class TrainConfig:
     method: str = "ours"  #: ours | ltl2action | regular_query | query_action
     threads: int = 1  #: torch intra-op threads (the collector and the update share the machine's cores)
     resume: bool = False  #: continue from <log_dir>/<exp_name>/checkpoint.pt
+    #: warm start: the model weights of this checkpoint (another run's checkpoint.pt, same method, env and
+    #: model settings) initialise a new run, e.g. a curriculum from the ladder's rung 2 to rung 3; frames,
+    #: optimizer state and the run folder start fresh. A resumed run continues from its own checkpoint.
+    init_from: str = ""
     env: EnvConfig = field(default_factory=EnvConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     loss: LossConfig = field(default_factory=LossConfig)
@@ -158,6 +163,9 @@ class TrainConfig:
                 cnn_detector(self.env.detector_checkpoint, self.env.p_expert, 0)
             except (ValueError, FileNotFoundError) as e:
                 raise ConfigError(f"env.detector=cnn: {e}") from None
+        if self.init_from and not Path(self.init_from).is_file():
+            raise ConfigError(f"init_from={self.init_from!r}: no such checkpoint file; give the path of a run's "
+                              "checkpoint.pt, or init_from='' to start from fresh weights")
         if self.seed < 0:
             raise ConfigError(f"seed must be >= 0 (it seeds the map, the episodes and torch), got {self.seed}")
         for name, value in (("env.p_expert", self.env.p_expert), ("env.p_high", self.env.p_high),

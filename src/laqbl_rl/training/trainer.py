@@ -12,7 +12,8 @@ from __future__ import annotations
 import functools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from pathlib import Path
 
 import torch
 from torch import nn
@@ -27,11 +28,30 @@ from ..metrics import EpisodeMetrics
 from ..models import value_operator
 from .advantage import decision_point_gae
 from .build import AgentModels, build_models, make_env_for
-from .checkpoint import load_models, rng_state, save_checkpoint, set_rng_state
-from .config import TrainConfig, to_dict
+from .checkpoint import load_checkpoint, load_models, rng_state, save_checkpoint, set_rng_state
+from .config import ConfigError, TrainConfig, from_dict, to_dict
 from .run_dir import open_run
 
 __all__ = ["AgentModels", "build_models", "make_env_for", "ppo_step", "train"]
+
+
+def warm_start_state(cfg: TrainConfig) -> dict | None:
+    """The checkpoint of ``cfg.init_from`` for a new run (``None``: no warm start, or the run resumes from its
+    own checkpoint). Its method, env name and model settings must be this run's: otherwise a
+    :class:`~laqbl_rl.training.config.ConfigError` listing each difference, before anything is written."""
+    if not cfg.init_from:
+        return None
+    if cfg.resume and (Path(cfg.logger.log_dir) / cfg.run_name / "checkpoint.pt").is_file():
+        return None
+    state = load_checkpoint(cfg.init_from)
+    src = from_dict(state["config"])
+    pairs = [("method", src.method, cfg.method), ("env.name", src.env.name, cfg.env.name),
+             *((f"model.{f.name}", getattr(src.model, f.name), getattr(cfg.model, f.name)) for f in fields(src.model))]
+    diffs = [f"{k}: checkpoint {a!r}, this run {b!r}" for k, a, b in pairs if a != b]
+    if diffs:
+        raise ConfigError(f"init_from={cfg.init_from!r} was trained with other models than this run would build "
+                          f"({'; '.join(diffs)}): set these keys as the checkpoint has them, or init_from=''")
+    return state
 
 
 def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int, frames_done: int = 0):
@@ -200,6 +220,7 @@ def ppo_step(batch, learners: list[_Learner], cfg: TrainConfig) -> dict[str, dic
 def train(cfg: TrainConfig) -> dict:
     """Train ``cfg.method`` and return the last logged metrics. Resumes when ``cfg.resume``."""
     torch.set_num_threads(cfg.threads)
+    warm = warm_start_state(cfg)  # checked before the run folder is touched
     # the run folder: refuses to mix two runs or to resume with another config, loads the checkpoint
     # when resuming, removes killed saves' temp files, opens the logger, writes config.json (run_dir.py)
     frames, updates, state, run_dir, ckpt_path, logger = open_run(cfg)
@@ -209,6 +230,10 @@ def train(cfg: TrainConfig) -> dict:
                        frames_done=frames)
     models = build_models(cfg, env)
     learners = _make_learners(cfg, models)
+    if state is None and warm is not None:
+        load_models(models, warm, cfg.init_from)
+        print(f"[laqbl_rl] run {cfg.run_name}: weights from {cfg.init_from} ({warm.get('frames', 0)} frames)",
+              flush=True)
     if state is not None:
         load_models(models, state, ckpt_path)
         for ln in learners:
