@@ -54,7 +54,10 @@ def main(argv=None) -> int:
                "num_envs": cfg.get("env", {}).get("num_envs"), "random_start": cfg.get("env", {}).get("random_start"),
                "bonus": cfg.get("env", {}).get("bonus"), "bonus_start": cfg.get("env", {}).get("bonus_start"),
                "bonus_anneal_frames": cfg.get("env", {}).get("bonus_anneal_frames"),
-               "frames": cfg.get("collector", {}).get("total_frames"),
+               "query_normalize_advantage": cfg.get("loss", {}).get("query_normalize_advantage"),
+               "top_branch_feature": cfg.get("model", {}).get("top_branch_feature"),
+               # the evaluated checkpoint's frames (evaluations before that key: the run's budget)
+               "frames": ev.get("checkpoint_frames", cfg.get("collector", {}).get("total_frames")),
                **{k: ev.get(k) for k in KEYS}}
         row["behaviour"] = behaviour(row)
         rows.append(row)

@@ -1,6 +1,7 @@
 """Learning curves of ladder levers over seeds: one column per lever (``runs/ladder_<tag>``), one row per
-quantity (return, ab visits, switching after a Beginner reading, following an Expert reading, r~), each seed a
-thin line and their mean a thick one (moving average over ``--smooth`` updates).
+quantity (default: return, ab visits, switching after a Beginner reading, following an Expert reading, r~;
+``--rows`` picks others), each seed a thin line and their mean a thick one (moving average over ``--smooth``
+updates).
 
     .venv/bin/python scripts/plot_ladder.py default anneal6 anneal6rs --rung 1 --out docs/figures/ladder1_levers.png
 """
@@ -19,9 +20,19 @@ import numpy as np
 
 from laqbl_rl.sweep.results import read_curve
 
-ROWS = (("return_mean", "return"), ("train/expert/queried_ab", "ab visited (Expert episodes)"),
-        ("train/beginner/switched_after_ab", "switched after a Beginner reading"),
-        ("train/expert/through_after_ab", "followed an Expert reading"), ("train/bonus", "r~ of the episodes"))
+#: the quantities a row can show (``--rows``: their keys), and the default rows
+QUANTITIES = {
+    "return": ("return_mean", "return"),
+    "ab": ("train/expert/queried_ab", "ab visited (Expert episodes)"),
+    "switched": ("train/beginner/switched_after_ab", "switched after a Beginner reading"),
+    "followed": ("train/expert/through_after_ab", "followed an Expert reading"),
+    "bonus": ("train/bonus", "r~ of the episodes"),
+    "wrong": ("train/expert/wrong_branch", "wrong-branch ends (Expert)"),
+    "queries": ("train/queries_mean", "queries per episode"),
+    "query_entropy": ("query/entropy", "query policy entropy"),
+    "action_entropy": ("action/entropy", "action policy entropy"),
+}
+ROWS = ("return", "ab", "switched", "followed", "bonus")
 
 
 def series(rows: list[dict[str, float]], name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -43,8 +54,11 @@ def main(argv=None) -> int:
     p.add_argument("--runs", type=Path, default=Path("runs"))
     p.add_argument("--smooth", type=int, default=10)
     p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--rows", nargs="+", default=list(ROWS), choices=sorted(QUANTITIES),
+                   help=f"the quantities, one row each (default: {' '.join(ROWS)})")
     args = p.parse_args(argv)
-    fig, axes = plt.subplots(len(ROWS), len(args.tags), figsize=(3.6 * len(args.tags), 2.0 * len(ROWS)),
+    rows_shown = [QUANTITIES[r] for r in args.rows]
+    fig, axes = plt.subplots(len(rows_shown), len(args.tags), figsize=(3.6 * len(args.tags), 2.0 * len(rows_shown)),
                              squeeze=False, sharex="col")
     found = 0
     for j, tag in enumerate(args.tags):
@@ -54,7 +68,7 @@ def main(argv=None) -> int:
         logs = [(run, read_curve(run)[1]) for run in runs]  # each run's CSV logs, read once
         found += len(runs)
         axes[0, j].set_title(f"{tag} ({len(runs)} seeds)", fontsize=9)
-        for i, (name, label) in enumerate(ROWS):
+        for i, (name, label) in enumerate(rows_shown):
             ax = axes[i, j]
             curves = []
             for run, rows in logs:

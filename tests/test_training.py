@@ -347,6 +347,7 @@ def test_evaluate_checkpoint_json(tiny_checkpoint):
     assert summary["query_failure_rate"] == 0.0  # --query-failure-prob 0 (default: the checkpoint's, 0.1)
     assert summary["query_failure_prob"] == 0.0 and summary["overrides"] == ["query_failure_prob"]
     assert summary["p_expert"] == 0.5 and summary["settings_from"] == "checkpoint"
+    assert summary["checkpoint_frames"] == 2048  # TINY's total_frames
     assert 1 <= summary["episode_length_mean"] <= 200
     assert all(math.isfinite(summary[k]) for k in SUMMARY_KEYS if k != "reactivity_accuracy")
 

@@ -182,6 +182,7 @@ def main(argv=None) -> int:
             name = f"checkpoint:{args.checkpoint}"
             env_name, method, used = info["env"], info["method"], {**info["settings"], "settings_from": "checkpoint"}
             used["overrides"] = info["overrides"]
+            used["checkpoint_frames"] = info["frames"]  # how long the evaluated policy was trained
         else:
             env_name, method = args.env or "grid", args.method or "ours"
             env = make_env(env_name, num_envs, method, args.seed, **options)
