@@ -13,6 +13,8 @@
   like ``logger.overwrite=true`` does, so they are kept but not mixed with the new run's. (Refusing would
   break the usual "always pass resume=true" restart of preempted jobs, which already starts a run that
   has no folder yet.)
+- a run that starts (does not resume) with ``init_from`` loads that checkpoint and refuses it unless its
+  method, env name and ``model.*`` settings are this run's (:func:`warm_start_state`).
 
 Only then does it change the folder: moves it aside if so decided, removes the temp files that a killed
 checkpoint save left (``checkpoint.pt.*.tmp``, and ``*.csv.tmp`` of an interrupted log truncation), drops
@@ -32,7 +34,7 @@ from .config import ConfigError, TrainConfig, from_dict, to_dict
 from .logging import make_logger, truncate_csv_logs
 
 __all__ = ["RunDirError", "RunFolder", "config_differences", "open_run", "remove_stale_temp_files",
-           "safe_to_change"]
+           "safe_to_change", "warm_start_state"]
 
 CHECKPOINT = "checkpoint.pt"
 #: what makes a folder a run's: its checkpoint, its config, its CSV or TensorBoard logs
@@ -59,6 +61,7 @@ class RunFolder(NamedTuple):
     run_dir: Path
     ckpt_path: Path
     logger: Any  #: a TorchRL logger, or None for logger.backend=none
+    warm: dict | None = None  #: the ``init_from`` checkpoint a new run starts from (None: fresh weights, or resuming)
 
 
 def safe_to_change(key: str) -> bool:
@@ -93,6 +96,22 @@ def config_differences(saved: dict, cfg: TrainConfig) -> list[tuple[str, Any, An
     old["logger.exp_name"], new["logger.exp_name"] = old_cfg.run_name, cfg.run_name
     return [(k, old.get(k), new.get(k)) for k in sorted(set(old) | set(new))
             if old.get(k) != new.get(k) and not safe_to_change(k)]
+
+
+def warm_start_state(cfg: TrainConfig) -> dict | None:
+    """The checkpoint of ``cfg.init_from`` (``None`` without one). Its method, env name and ``model.*``
+    settings must be this run's: otherwise a :class:`~laqbl_rl.training.config.ConfigError` listing each
+    difference."""
+    if not cfg.init_from:
+        return None
+    state = load_checkpoint(cfg.init_from)
+    old, new = _flat(to_dict(from_dict(state["config"]))), _flat(to_dict(cfg))
+    diffs = [f"{k}: checkpoint {old.get(k)!r}, this run {v!r}" for k, v in new.items()
+             if (k in ("method", "env.name") or k.startswith("model.")) and old.get(k) != v]
+    if diffs:
+        raise ConfigError(f"init_from={cfg.init_from!r} was trained with other models than this run would build "
+                          f"({'; '.join(diffs)}): set these keys as the checkpoint has them, or init_from=''")
+    return state
 
 
 def _run_contents(run_dir: Path) -> list[str]:
@@ -168,6 +187,7 @@ def open_run(cfg: TrainConfig) -> RunFolder:
         else:
             aside = (f"resume=true, but the run has no checkpoint ({', '.join(found)} only: killed before its "
                      "first one), so it is started over")
+    warm = warm_start_state(cfg) if state is None else None  # a resumed run has its own weights
     # -- prepare the folder ----------------------------------------------------------------------------
     if aside is not None:
         dest = _aside_path(run_dir)
@@ -184,7 +204,7 @@ def open_run(cfg: TrainConfig) -> RunFolder:
     run_dir.mkdir(parents=True, exist_ok=True)
     logger = make_logger(cfg, run_dir)
     write_config(cfg, run_dir)
-    return RunFolder(frames, updates, state, run_dir, ckpt_path, logger)
+    return RunFolder(frames, updates, state, run_dir, ckpt_path, logger, warm)
 
 
 def write_config(cfg: TrainConfig, run_dir: Path) -> None:

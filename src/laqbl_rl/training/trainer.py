@@ -12,8 +12,7 @@ from __future__ import annotations
 import functools
 import math
 import time
-from dataclasses import dataclass, fields
-from pathlib import Path
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -28,30 +27,11 @@ from ..metrics import EpisodeMetrics
 from ..models import value_operator
 from .advantage import decision_point_gae
 from .build import AgentModels, build_models, make_env_for
-from .checkpoint import load_checkpoint, load_models, rng_state, save_checkpoint, set_rng_state
-from .config import ConfigError, TrainConfig, from_dict, to_dict
+from .checkpoint import load_models, rng_state, save_checkpoint, set_rng_state
+from .config import TrainConfig, to_dict
 from .run_dir import open_run
 
 __all__ = ["AgentModels", "build_models", "make_env_for", "ppo_step", "train"]
-
-
-def warm_start_state(cfg: TrainConfig) -> dict | None:
-    """The checkpoint of ``cfg.init_from`` for a new run (``None``: no warm start, or the run resumes from its
-    own checkpoint). Its method, env name and model settings must be this run's: otherwise a
-    :class:`~laqbl_rl.training.config.ConfigError` listing each difference, before anything is written."""
-    if not cfg.init_from:
-        return None
-    if cfg.resume and (Path(cfg.logger.log_dir) / cfg.run_name / "checkpoint.pt").is_file():
-        return None
-    state = load_checkpoint(cfg.init_from)
-    src = from_dict(state["config"])
-    pairs = [("method", src.method, cfg.method), ("env.name", src.env.name, cfg.env.name),
-             *((f"model.{f.name}", getattr(src.model, f.name), getattr(cfg.model, f.name)) for f in fields(src.model))]
-    diffs = [f"{k}: checkpoint {a!r}, this run {b!r}" for k, a, b in pairs if a != b]
-    if diffs:
-        raise ConfigError(f"init_from={cfg.init_from!r} was trained with other models than this run would build "
-                          f"({'; '.join(diffs)}): set these keys as the checkpoint has them, or init_from=''")
-    return state
 
 
 def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int, frames_done: int = 0):
@@ -144,18 +124,18 @@ def _advantages(batch, ln: _Learner, cfg: TrainConfig) -> torch.Tensor:
     The critic runs on this actor's own steps only (``decision_point_gae`` reads V on own steps alone;
     ``<key>_value`` is 0 elsewhere), and on the trunk's input keys only."""
     b, t = batch.shape
+    last = batch[:, -1].get("next")
     if ln.phase is None:
         own, next_own = torch.ones(b, t, dtype=torch.bool), torch.ones(b, dtype=torch.bool)
     else:
-        own, next_own = batch.get(keys.PHASE) == ln.phase, _last_phase(batch) == ln.phase
+        own, next_own = batch.get(keys.PHASE) == ln.phase, last.get(keys.PHASE) == ln.phase
     value_key = f"{ln.key}_value"
-    inputs = batch.select(*ln.trunk.in_keys)
     rows = own.reshape(-1).nonzero().squeeze(-1)
     value = torch.zeros(b * t)
     if rows.numel():
-        value[rows] = ln.value(inputs.reshape(-1)[rows]).get(value_key).reshape(-1)
+        value[rows] = ln.value(batch.select(*ln.trunk.in_keys).reshape(-1)[rows]).get(value_key).reshape(-1)
     value = value.reshape(b, t)
-    last = batch[:, -1].get("next").select(*ln.trunk.in_keys)
+    last = last.select(*ln.trunk.in_keys)
     next_value = torch.zeros(b)
     if next_own.any():
         next_value[next_own] = ln.value(last[next_own]).get(value_key).reshape(-1)
@@ -168,16 +148,11 @@ def _advantages(batch, ln: _Learner, cfg: TrainConfig) -> torch.Tensor:
     return own & valid
 
 
-def _last_phase(batch) -> torch.Tensor:
-    """The phase of each env row's last next-state, ``[B]``."""
-    return batch.get(("next", keys.PHASE))[:, -1]
-
-
 def _minibatch_keys(ln: _Learner) -> list:
     """What one PPO minibatch of ``ln`` reads: the trunk's inputs, the loss's (its features are written by
     the trunk) and the three entries of :func:`_advantages`. Indexing only these (not the collector's
     ~60 entries, ``next`` included) is most of the cost of cutting minibatches."""
-    feats = [k for k in ln.trunk.out_keys]
+    feats = list(ln.trunk.out_keys)
     wanted = [*ln.trunk.in_keys, *(k for k in ln.loss.in_keys if k not in feats and
                                    not (isinstance(k, tuple) and k[-1] in feats)),
               f"{ln.key}_value", f"{ln.key}_advantage", f"{ln.key}_value_target"]
@@ -220,17 +195,17 @@ def ppo_step(batch, learners: list[_Learner], cfg: TrainConfig) -> dict[str, dic
 def train(cfg: TrainConfig) -> dict:
     """Train ``cfg.method`` and return the last logged metrics. Resumes when ``cfg.resume``."""
     torch.set_num_threads(cfg.threads)
-    warm = warm_start_state(cfg)  # checked before the run folder is touched
     # the run folder: refuses to mix two runs or to resume with another config, loads the checkpoint
-    # when resuming, removes killed saves' temp files, opens the logger, writes config.json (run_dir.py)
-    frames, updates, state, run_dir, ckpt_path, logger = open_run(cfg)
+    # when resuming (or init_from's for a new run), removes killed saves' temp files, opens the logger,
+    # writes config.json (run_dir.py)
+    frames, updates, state, run_dir, ckpt_path, logger, warm = open_run(cfg)
     torch.manual_seed(cfg.seed)
     # a resumed run starts fresh episodes from a seed of its own (the map stays: map_seed = cfg.seed)
     env = make_env_for(cfg, cfg.env.num_envs, cfg.seed + 1_000_003 * updates, map_seed=cfg.seed,
                        frames_done=frames)
     models = build_models(cfg, env)
     learners = _make_learners(cfg, models)
-    if state is None and warm is not None:
+    if warm is not None:
         load_models(models, warm, cfg.init_from)
         print(f"[laqbl_rl] run {cfg.run_name}: weights from {cfg.init_from} ({warm.get('frames', 0)} frames)",
               flush=True)
