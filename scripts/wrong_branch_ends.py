@@ -25,6 +25,7 @@ from collections import Counter
 
 import torch
 
+from laqbl_rl import keys
 from laqbl_rl.ltl import TRUE, progress
 from laqbl_rl.training.checkpoint import load_policy_for_eval
 from laqbl_rl.transforms.belief_progression import BeliefProgression
@@ -42,6 +43,7 @@ def main() -> None:
     if args.episodes < 1 or args.num_envs < 1:
         p.error("--episodes and --num-envs must be >= 1")
     torch.set_num_threads(1)
+    torch.manual_seed(args.seed)  # the policy's action draws: the same command gives the same counts
     env, policy, _info = load_policy_for_eval(args.checkpoint, None, args.num_envs, args.seed, p_expert=args.p_expert)
     progression = next((t for t in env.transform if isinstance(t, BeliefProgression)), None)
     if progression is None or progression.most_likely:
@@ -56,17 +58,17 @@ def main() -> None:
             before = [ep.belief.branches() for ep in progression.episodes]  # (psi, u, b), heaviest first
             td, next_root = env.step_and_maybe_reset(policy(td))
             nxt = td.get("next")
-            for i in nxt.get("done").reshape(-1).nonzero().reshape(-1).tolist():
+            for i in nxt.get(keys.DONE).reshape(-1).nonzero().reshape(-1).tolist():
                 if done_per_env[i] >= quota:
                     continue
                 done_per_env[i] += 1
-                if bool(nxt.get("success")[i]):
+                if bool(nxt.get(keys.SUCCESS)[i]):
                     counts["truth_completed"] += 1
                     continue
-                if bool(nxt.get("query_failed")[i]) or bool(nxt.get("truncated").reshape(-1)[i]):
+                if bool(nxt.get(keys.QUERY_FAILED)[i]) or bool(nxt.get(keys.TRUNCATED).reshape(-1)[i]):
                     counts["query_failure_or_timeout"] += 1
                     continue
-                cell = frozenset(q for q, on in zip(props, nxt.get("labels")[i].tolist()) if on)
+                cell = frozenset(q for q, on in zip(props, nxt.get(keys.LABELS)[i].tolist()) if on)
                 dominant = before[i][0][0]
                 helped = progress(dominant, cell) is not dominant
                 counts["dominant_helped" if helped else "dominant_not_helped"] += 1
