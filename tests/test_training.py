@@ -746,6 +746,9 @@ def test_wrong_branch_ends_script_accounts_for_every_episode(tiny_checkpoint):
     assert out["wrong_branch_share"] == pytest.approx(wrong / 12)
     share = out["dominant_not_helped"] / wrong if wrong else 0.0
     assert out["dominant_not_helped_share_of_wrong"] == pytest.approx(share)
+    again = _run([REPO / "scripts" / "wrong_branch_ends.py", "--checkpoint", tiny_checkpoint, "--episodes", 12,
+                  "--num-envs", 4, "--seed", 123])
+    assert again.stdout == res.stdout  # --seed also fixes the policy's action draws
     bad = _run([REPO / "scripts" / "wrong_branch_ends.py", "--checkpoint", tiny_checkpoint, "--episodes", 0])
     assert bad.returncode == 2 and "--episodes" in bad.stderr
 
