@@ -77,7 +77,7 @@ def main(argv=None) -> int:
                 else:
                     env = make_pipe_env(args.num_envs, "ours", args.seed, **opts)
                     policy, label, method = ScriptedPolicy(env, what), f"scripted:{what}", "ours"
-                summary = evaluate(env, policy, args.episodes)
+                summary = evaluate(env, policy, args.episodes, seed=args.seed)
                 env.close()
                 row = {"policy": label, "method": method, "detector_setting": name, **opts, "seed": args.seed,
                        "episodes": args.episodes, **summary}

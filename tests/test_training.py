@@ -780,3 +780,25 @@ def test_init_from_warm_starts_a_new_run_and_refuses_other_models(tmp_path, tiny
     resumed = torch.load(tmp_path / "warm" / "checkpoint.pt", map_location="cpu", weights_only=False)
     assert resumed["frames"] == 3072
     assert all(torch.equal(resumed["models"][k], src["models"][k]) for k in src["models"])
+
+
+def test_evaluate_seeds_the_policy_draws_and_restores_the_callers_generator():
+    """``evaluate(..., seed=S)``: a sampling policy's draws start from ``torch.manual_seed(S)``, so two calls on
+    envs built alike give the same summary; the caller's generator is untouched; another seed gives others."""
+    from laqbl_rl.envs import make_grid_env
+
+    def run(seed):
+        env = make_grid_env(8, "ours", 4242, query_failure_prob=0.1)
+        summary = evaluate_mod.evaluate(env, lambda td: env.rand_action(td), 40, seed=seed)
+        env.close()
+        return summary
+
+    torch.manual_seed(123)
+    state = torch.get_rng_state()
+    first = run(7)
+    assert torch.equal(torch.get_rng_state(), state)  # fork_rng: the caller's draws are not shifted
+    torch.manual_seed(999)  # another global state before the call changes nothing
+    assert run(7) == first
+    other = run(8)
+    keys = ("return_mean", "episode_length_mean", "queries_mean", "empty_cell_visits_mean")
+    assert any(other[k] != first[k] for k in keys), "seed 8 drew the same random actions as seed 7"

@@ -11,7 +11,9 @@ output lists the settings used, where they came from (``settings_from``) and whi
 centre (not ``env.random_start``) and pays ``env.bonus`` (not the bonus schedule's ``env.bonus_start``).
 
 Episodes are split evenly over ``--num-envs`` parallel envs (each runs its quota, so short episodes are
-not over-represented). Prints a table, or one JSON object with ``--json``.
+not over-represented). ``--seed`` seeds the episodes (tasks, maps of ``--policy``, detector draws) and the
+policy's action draws, so one command gives the same figures run to run. Prints a table, or one JSON
+object with ``--json``.
 
 ``--video PATH`` (``.gif``, or ``.mp4`` with imageio's ffmpeg plugin) records ``--video-episodes`` episodes
 of one env instead of the evaluation: the map (or the pipe's camera), the agent, its trail, the belief's
@@ -54,11 +56,23 @@ def make_env(env: str, num_envs: int, method: str, seed: int, **options):
 
 @torch.no_grad()
 def evaluate(env, policy, episodes: int, max_env_steps: int | None = None, gamma: float | None = None,
-             discount: str = "per_decision") -> dict:
+             discount: str = "per_decision", seed: int | None = None) -> dict:
     """Run ``policy`` (callable td -> td) on the batched ``env`` until every env finished its quota.
 
     With ``gamma``, the summary has ``discounted_return_mean`` on the clock of ``discount`` (the action
-    policy's decisions are the steps with ``phase`` 0, or every step in a stack without phases)."""
+    policy's decisions are the steps with ``phase`` 0, or every step in a stack without phases).
+    With ``seed``, the policy's random draws (torch's global generator: a sampling policy's actions,
+    ``env.rand_action``) start from ``torch.manual_seed(seed)`` inside ``torch.random.fork_rng()``, so the
+    same call on an env built with the same seed gives the same summary, and the caller's generator state
+    is left as it was. The env's own draws (detector, query failure, tasks) follow its own seed."""
+    if seed is None:
+        return _evaluate(env, policy, episodes, max_env_steps, gamma, discount)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(int(seed))
+        return _evaluate(env, policy, episodes, max_env_steps, gamma, discount)
+
+
+def _evaluate(env, policy, episodes, max_env_steps, gamma, discount) -> dict:
     b = env.batch_size[0]
     quota = math.ceil(episodes / b)
     metrics = EpisodeMetrics(b, quota, gamma=gamma, discount=discount)
@@ -114,7 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", default=None, help="env stack (default: ours, or the checkpoint's method)")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--num-envs", type=int, default=50)
-    p.add_argument("--seed", type=int, default=10_000, help="episode seed (keep it distinct from training seeds)")
+    p.add_argument("--seed", type=int, default=10_000,
+                   help="episode seed, also of the policy's action draws (keep it distinct from training seeds)")
     p.add_argument("--map-seed", type=int, default=None, help="map of this training seed (default: --seed)")
     # env settings: None = the checkpoint's training config, else the env's default (the paper's setting)
     p.add_argument("--depth", default=None, help="task depth: 2-4 (training distribution) or 5 (OOD)")
@@ -204,7 +219,7 @@ def main(argv=None) -> int:
             summary = record_video(env, policy, args.video, args.video_episodes, args.video_fps, title=title,
                                    seed=args.seed)
         else:
-            summary = evaluate(env, policy, args.episodes, gamma=args.gamma, discount=args.discount)
+            summary = evaluate(env, policy, args.episodes, gamma=args.gamma, discount=args.discount, seed=args.seed)
     except (ValueError, FileNotFoundError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -50,7 +50,7 @@ def eval_run(run: str | Path, depth: str, episodes: int, seed: int, num_envs: in
     for name, p_expert in DETECTORS:
         env, policy, info = load_policy_for_eval(run / "checkpoint.pt", None, num_envs, seed, depth=depth,
                                                  p_expert=p_expert)
-        parts[name] = evaluate(env, policy, episodes)
+        parts[name] = evaluate(env, policy, episodes, seed=seed)
         env.close()
         frames, config = info["frames"], info["config"]
     row = {"run": str(run), "method": config["method"], "seed": config["seed"], "frames": frames, "depth": depth,
