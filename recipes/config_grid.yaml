@@ -26,6 +26,7 @@ env:
   max_nodes: 64         # N
   new_map_each_episode: false
   random_start: false  # grid: exploring starts (a random empty start cell), beyond the paper
+  agent_centric: false  # grid: the map rolled so the agent is the centre pixel (LTL2Action's Letter-7x7-v3 view)
 
 collector:
   frames_per_batch: 2048  # 16 envs x 128 steps

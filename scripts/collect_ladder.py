@@ -52,6 +52,7 @@ def main(argv=None) -> int:
                "normalize_advantage": cfg.get("loss", {}).get("normalize_advantage"),
                "entropy_coeff": cfg.get("loss", {}).get("entropy_coeff"), "lr": cfg.get("optim", {}).get("lr"),
                "num_envs": cfg.get("env", {}).get("num_envs"), "random_start": cfg.get("env", {}).get("random_start"),
+               "agent_centric": cfg.get("env", {}).get("agent_centric", False),
                "bonus": cfg.get("env", {}).get("bonus"), "bonus_start": cfg.get("env", {}).get("bonus_start"),
                "bonus_anneal_frames": cfg.get("env", {}).get("bonus_anneal_frames"),
                "query_normalize_advantage": cfg.get("loss", {}).get("query_normalize_advantage"),

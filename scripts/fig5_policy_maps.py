@@ -56,7 +56,7 @@ def build(args) -> dict:
 
     def panel(name, title, belief, query_cell=None):
         cfg, env, models, frames = agents[name]
-        td = map_tensordict(env.reset(), props, belief)
+        td = map_tensordict(env.reset(), props, belief, agent_centric=env.base_env.agent_centric)
         pm = policy_map(models, td)
         weights = {str(f): round(w, 4) for f, w in (belief or {str(task.formula): 1.0}).items()}
         panels.append({"method": name, "title": title, "frames": frames, "belief": weights,

@@ -69,6 +69,27 @@ def test_fig4_recipe_is_the_section_va_setting():
 
 # -- policy maps ------------------------------------------------------------------------------------------
 
+def test_map_tensordict_agent_centric_rows_are_the_envs_view_from_each_cell():
+    """agent_centric=True: row i is what an agent-centric env shows with the agent on cell i (checked against
+    the env itself after a move, and against the fixed view rolled); a fixed-view template off the centre is
+    refused."""
+    env = make_grid_env(1, "ours", 3, task_sampler="fig5", agent_centric=True)
+    reset = env.reset()
+    td = map_tensordict(reset, PROPS, agent_centric=True)
+    obs = td.get(keys.OBSERVATION)
+    fixed = map_tensordict(make_grid_env(1, "ours", 3, task_sampler="fig5").reset(), PROPS)
+    for i in range(49):
+        r, c = divmod(i, 7)
+        assert torch.equal(obs[i, :-1], torch.roll(fixed.get(keys.OBSERVATION)[i, :-1], (3 - r, 3 - c), (1, 2)))
+        assert obs[i, -1, 3, 3] == 1 and obs[i, -1].sum() == 1
+    moved = env.step(reset.clone().set(keys.ACTION, torch.tensor([UP])))["next"]
+    assert torch.equal(obs[2 * 7 + 3], moved.get(keys.OBSERVATION)[0])
+    fixed_env = make_grid_env(1, "ours", 3, task_sampler="fig5")
+    off_centre = fixed_env.step(fixed_env.reset().set(keys.ACTION, torch.tensor([UP])))["next"]
+    with pytest.raises(ValueError, match="agent at the centre"):
+        map_tensordict(off_centre, PROPS, agent_centric=True)
+
+
 def test_map_tensordict_places_the_agent_and_sets_the_belief():
     env = make_grid_env(1, "ours", 3, task_sampler="fig5")
     reset = env.reset()

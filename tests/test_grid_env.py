@@ -440,3 +440,44 @@ def test_random_start_draws_empty_cells_and_default_keeps_the_centre():
     assert (fixed._cell == CENTRE * GRID_SIZE + CENTRE).all()
     with pytest.raises(TypeError, match="random_start must be a bool"):
         GridLTLEnv(num_envs=1, random_start="yes")
+
+
+def test_agent_centric_view_rolls_the_map_onto_the_agent():
+    """agent_centric=True: at every step the event channels are the fixed view rolled (on the torus) so that
+    the agent's cell is the centre pixel, the agent channel is the centre alone, and labels, rewards' inputs
+    and positions are the fixed-view env's; the cell under the agent is the centre pixel's events."""
+    centric = GridLTLEnv(num_envs=4, seed=11, agent_centric=True)
+    fixed = GridLTLEnv(num_envs=4, seed=11)
+    check_env_specs(GridLTLEnv(num_envs=4, seed=11, agent_centric=True))  # its own instance: no draw shifted
+    tc, tf = centric.reset(), fixed.reset()
+    assert torch.equal(tc["observation"], tf["observation"])  # the agent starts at the centre: no roll
+    moves = torch.tensor([[UP, RIGHT, DOWN, LEFT], [RIGHT, RIGHT, UP, STAY], [DOWN, LEFT, LEFT, UP]] * 4)
+    seen = set()
+    for a in moves:
+        tc = step_mdp(centric.step(tc.set("action", a)))
+        tf = step_mdp(fixed.step(tf.set("action", a)))
+        assert torch.equal(centric.agent_pos, fixed.agent_pos) and torch.equal(tc["labels"], tf["labels"])
+        oc, of = tc["observation"], tf["observation"]
+        for b, (r, c) in enumerate(centric.agent_pos.tolist()):
+            seen.add((r, c))
+            expected = torch.roll(of[b, :-1], shifts=(CENTRE - r, CENTRE - c), dims=(1, 2))
+            assert torch.equal(oc[b, :-1], expected)
+            assert oc[b, -1, CENTRE, CENTRE] == 1 and oc[b, -1].sum() == 1
+            assert torch.equal(oc[b, :-1, CENTRE, CENTRE], of[b, :-1, r, c])  # what the agent stands on
+    assert len(seen) > 8  # the rolls were checked from many cells, across the wrap-round
+    with pytest.raises(TypeError, match="agent_centric must be a bool"):
+        GridLTLEnv(num_envs=1, agent_centric=1)
+
+
+def test_agent_centric_view_function_checks_its_input():
+    from laqbl_rl.envs.grid import agent_centric_view
+
+    obs = torch.zeros(2, 12, 7, 7)
+    obs[:, 4, 0, 6] = 1.0  # an event at (0, 6)
+    out = agent_centric_view(obs, torch.tensor([0 * 7 + 6, 6 * 7 + 0]))
+    assert out.shape == (2, 13, 7, 7)
+    assert out[0, 4, CENTRE, CENTRE] == 1  # agent on the event
+    # agent at (6, 0): the event at (0, 6) is one row down and one column left across the wrap-round
+    assert out[1, 4, CENTRE + 1, CENTRE - 1] == 1 and out[1, 4].sum() == 1
+    with pytest.raises(ValueError, match="odd square map"):
+        agent_centric_view(torch.zeros(1, 12, 6, 6), torch.tensor([0]))

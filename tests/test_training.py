@@ -771,6 +771,10 @@ def test_init_from_warm_starts_a_new_run_and_refuses_other_models(tmp_path, tiny
     with pytest.raises(ConfigError, match="model.top_branch_feature: checkpoint False, this run True"):
         train(from_dict(other))
     assert not (tmp_path / "other").exists()
+    view = {**base, "env": {**TINY["env"], "agent_centric": True}, "logger": {**base["logger"], "exp_name": "view"}}
+    with pytest.raises(ConfigError, match="env.agent_centric: checkpoint False, this run True"):
+        train(from_dict(view))  # the policy's input changes meaning: refused like a model setting
+    assert not (tmp_path / "view").exists()
     with pytest.raises(ConfigError, match="init_from=.*no such checkpoint file"):
         from_dict({**base, "init_from": str(tmp_path / "missing.pt")})
     # resuming: the run's own checkpoint, not init_from (changed meanwhile), gives the weights
@@ -802,3 +806,25 @@ def test_evaluate_seeds_the_policy_draws_and_restores_the_callers_generator():
     other = run(8)
     keys = ("return_mean", "episode_length_mean", "queries_mean", "empty_cell_visits_mean")
     assert any(other[k] != first[k] for k in keys), "seed 8 drew the same random actions as seed 7"
+
+
+def test_agent_centric_is_a_grid_setting_kept_by_evaluation(tmp_path, tiny_checkpoint):
+    """env.agent_centric: refused for the pipe (config and factory, naming the key); a checkpoint trained with
+    it is evaluated with it (it is the policy's input, not a training aid); a checkpoint whose config has no
+    such key (older runs) is evaluated with the fixed view it was trained with."""
+    from laqbl_rl.envs import make_pipe_env
+    from laqbl_rl.training.checkpoint import load_policy_for_eval
+
+    with pytest.raises(ConfigError, match="env.agent_centric=true.*grid only"):
+        from_dict({"env": {"name": "pipe", "agent_centric": True}})
+    with pytest.raises(ValueError, match="agent_centric=True is a grid option"):
+        make_pipe_env(1, "ours", 0, agent_centric=True, render="cache")
+    state = load_checkpoint(tiny_checkpoint)
+    state["config"]["env"]["agent_centric"] = True
+    save_checkpoint(tmp_path / "centric.pt", state)
+    env, _policy, info = load_policy_for_eval(tmp_path / "centric.pt", None, 2, seed=10_000)
+    assert env.base_env.agent_centric is True and info["settings"]["agent_centric"] is True
+    del state["config"]["env"]["agent_centric"]
+    save_checkpoint(tmp_path / "old.pt", state)
+    env, _policy, info = load_policy_for_eval(tmp_path / "old.pt", None, 2, seed=10_000)
+    assert env.base_env.agent_centric is False and info["settings"]["agent_centric"] is False

@@ -34,6 +34,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 from . import keys
 from .belief import Belief
 from .envs.cells import NUM_MOVES
+from .envs.grid import agent_centric_view
 from .graphs import FormulaGraphEncoder
 from .ltl import Formula
 from .ltl.samplers import Task
@@ -87,18 +88,29 @@ def _grid_size(td: TensorDictBase) -> tuple[int, int]:
     return int(obs.shape[-2]), int(obs.shape[-1])
 
 
-def map_tensordict(reset_td: TensorDictBase, propositions, belief: dict[Formula, float] | None = None
-                   ) -> TensorDictBase:
+def map_tensordict(reset_td: TensorDictBase, propositions, belief: dict[Formula, float] | None = None,
+                   agent_centric: bool = False) -> TensorDictBase:
     """One row per cell (row-major: row ``i`` = cell ``(i // cols, i % cols)``) from a grid env's reset
     output ``reset_td`` [B] (its first row is the template): the observation's agent channel (the last)
     one-hot on that cell, the event channels the template's; the belief ``belief`` (``{psi: b(psi)}``,
     ``None``: the template's) in the ``belief_*`` entries, slots ordered by decreasing belief as
-    :class:`~laqbl_rl.transforms.BeliefProgression` orders them. Returns a new tensordict [rows * cols]."""
+    :class:`~laqbl_rl.transforms.BeliefProgression` orders them. With ``agent_centric`` (an env built with
+    ``agent_centric=True``) each row's observation is that env's view from its cell
+    (:func:`~laqbl_rl.envs.grid.agent_centric_view`); the template must then be a reset with the agent on the
+    centre cell (the default start), where that view equals the fixed one: an agent-centric observation
+    always shows the agent at the centre, so only a fixed-view template off the centre can be refused.
+    Returns a new tensordict [rows * cols]."""
     rows, cols = _grid_size(reset_td)
     n = rows * cols
     td = reset_td[:1].expand(n).clone()
     obs = td.get(keys.OBSERVATION)
-    obs[:, -1] = torch.eye(n, dtype=obs.dtype).view(n, rows, cols)
+    if agent_centric:
+        if rows != cols or obs[0, -1, rows // 2, cols // 2] != 1:
+            raise ValueError("agent_centric=True needs a square map and a template with the agent at the centre "
+                             "(reset the env without random_start)")
+        obs.copy_(agent_centric_view(obs[:, :-1], torch.arange(n)))
+    else:
+        obs[:, -1] = torch.eye(n, dtype=obs.dtype).view(n, rows, cols)
     if belief is not None:
         tok, par, edg = (td.get(k) for k in (keys.BELIEF_TOKENS, keys.BELIEF_PARENTS, keys.BELIEF_EDGE_TYPES))
         weights, mask = td.get(keys.BELIEF_WEIGHTS), td.get(keys.BELIEF_MASK)

@@ -6,6 +6,8 @@ the uncertain event detector, query steps and the reward are added by transforms
 
 from __future__ import annotations
 
+import functools
+
 import torch
 from torchrl.data import Bounded, TensorSpec
 
@@ -41,7 +43,12 @@ class GridLTLEnv(CellGridEnv):
                                    order of :attr:`propositions` (an ``ab`` cell sets both channel 0 (a)
                                    and channel 1 (b): the image never reveals the episode's true event),
                                    channel 12 = the agent (one-hot). LTL2Action's 7x7x13 image, channels
-                                   first for ``Conv2d``.
+                                   first for ``Conv2d``. With ``agent_centric=True`` the map is rolled
+                                   (on the torus) so that the agent's cell is the centre pixel (3, 3):
+                                   the event at cell (r, c) appears at ((r - ar + 3) % 7, (c - ac + 3)
+                                   % 7) for the agent at (ar, ac), and channel 12 is always the centre
+                                   (LTL2Action's ``use_agent_centric_view``, the view of its LetterWorld
+                                   experiments, ``Letter-7x7-v3``; :func:`agent_centric_view`).
     Labels (``labels``)            bool ``[B, 12]``: the labeling function L(s), the propositions true at
                                    the agent's cell (after reset: the start cell, which is empty; after a
                                    step: the cell reached). At most one is true; an ``ab`` cell gives the
@@ -66,7 +73,9 @@ class GridLTLEnv(CellGridEnv):
                                    ``device``, ``map_seed`` (draw the fixed map from this seed alone, so
                                    that collector workers seeded differently, and evaluation with fresh
                                    episode seeds, share the training map), ``random_start`` (each episode
-                                   starts on a random empty cell; default the centre).
+                                   starts on a random empty cell; default the centre), ``agent_centric``
+                                   (the observation centred on the agent, above; default False, the
+                                   fixed map view).
     =============================  =======================================================================
 
     **Maps.** Event locations are random per seed and fixed for the env's lifetime (the paper: "randomized
@@ -108,10 +117,14 @@ class GridLTLEnv(CellGridEnv):
         device: torch.device | str = "cpu",
         map_seed: int | None = None,
         random_start: bool = False,
+        agent_centric: bool = False,
     ) -> None:
         if not isinstance(random_start, bool):
             raise TypeError(f"random_start must be a bool, got {random_start!r}")
+        if not isinstance(agent_centric, bool):
+            raise TypeError(f"agent_centric must be a bool, got {agent_centric!r}")
         self.random_start = random_start
+        self.agent_centric = agent_centric
         super().__init__(num_envs, seed, max_steps, device, map_seed)
         if map_seed is not None and new_map_each_episode:
             raise ValueError("map_seed fixes one map; it cannot be combined with new_map_each_episode=True")
@@ -226,6 +239,37 @@ class GridLTLEnv(CellGridEnv):
         return torch.multinomial(empty, 1, generator=self._rng).squeeze(1).to(self.device)
 
     def _observation(self) -> torch.Tensor:
+        if self.agent_centric:
+            return agent_centric_view(self._event_obs, self._cell)
         B, S = self.num_envs, GRID_SIZE
         agent = self._agent_planes[self._cell].view(B, 1, S, S)
         return torch.cat([self._event_obs, agent], dim=1)
+
+
+@functools.lru_cache(maxsize=8)
+def _centric_index(size: int, device: str) -> torch.Tensor:
+    """int64 [size*size, size*size]: row = the agent's cell; entry j = the map cell shown at pixel j."""
+    centre = size // 2
+    r = torch.arange(size, device=device)
+    # pixel (i, j) with the agent at (ar, ac) shows map cell ((i + ar - centre) % size, (j + ac - centre) % size)
+    rows = (r.view(size, 1, 1) + r.view(1, size, 1) - centre) % size  # [ar, i, 1]
+    cols = (r.view(size, 1, 1) + r.view(1, size, 1) - centre) % size  # [ac, j, 1]
+    cell = rows.view(size, 1, size, 1) * size + cols.view(1, size, 1, size)  # [ar, ac, i, j]
+    return cell.reshape(size * size, size * size)
+
+
+def agent_centric_view(event_obs: torch.Tensor, cell: torch.Tensor) -> torch.Tensor:
+    """The agent-centric observation float ``[B, P + 1, S, S]`` of a toroidal square map.
+
+    ``event_obs`` float ``[B, P, S, S]`` (the event channels of the fixed view), ``cell`` int64 ``[B]`` the
+    agent's cell (row-major, ``row * S + col``). The map is rolled so that the agent's cell is the centre
+    pixel ``(S // 2, S // 2)``: pixel ``(i, j)`` shows map cell ``((i + ar - S//2) % S, (j + ac - S//2) % S)``;
+    the last channel is the agent, one-hot at the centre. ``S`` must be odd (a centre pixel)."""
+    B, P, S, S2 = event_obs.shape
+    if S != S2 or S % 2 == 0:
+        raise ValueError(f"the agent-centric view needs an odd square map, got {S}x{S2}")
+    index = _centric_index(S, str(event_obs.device))[cell]  # [B, S*S]
+    events = event_obs.reshape(B, P, S * S).gather(2, index.unsqueeze(1).expand(B, P, S * S))
+    agent = torch.zeros(B, 1, S * S, dtype=event_obs.dtype, device=event_obs.device)
+    agent[:, 0, (S // 2) * S + S // 2] = 1.0
+    return torch.cat([events, agent], dim=1).view(B, P + 1, S, S)

@@ -148,6 +148,8 @@ class TrainConfig:
             raise ConfigError("env.new_map_each_episode=true: the pipe env's layout is fixed")
         if self.env.name == "pipe" and self.env.random_start:
             raise ConfigError("env.random_start=true: the pipe env starts at its fixed start cell (grid only)")
+        if self.env.name == "pipe" and self.env.agent_centric:
+            raise ConfigError("env.agent_centric=true: the pipe's observation is its hand camera's image (grid only)")
         if self.env.name == "pipe" and self.env.num_workers > 0 and self.collector.async_collection:
             raise ConfigError("env.num_workers > 0 (render processes) needs collector.async_collection=false: "
                               "the collector's worker process cannot start render processes of its own")

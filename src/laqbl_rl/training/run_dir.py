@@ -99,15 +99,15 @@ def config_differences(saved: dict, cfg: TrainConfig) -> list[tuple[str, Any, An
 
 
 def warm_start_state(cfg: TrainConfig) -> dict | None:
-    """The checkpoint of ``cfg.init_from`` (``None`` without one). Its method, env name and ``model.*``
-    settings must be this run's: otherwise a :class:`~laqbl_rl.training.config.ConfigError` listing each
-    difference."""
+    """The checkpoint of ``cfg.init_from`` (``None`` without one). Its method, env name, observation view
+    (``env.agent_centric``: the policy's input) and ``model.*`` settings must be this run's: otherwise a
+    :class:`~laqbl_rl.training.config.ConfigError` listing each difference."""
     if not cfg.init_from:
         return None
     state = load_checkpoint(cfg.init_from)
     old, new = _flat(to_dict(from_dict(state["config"]))), _flat(to_dict(cfg))
     diffs = [f"{k}: checkpoint {old.get(k)!r}, this run {v!r}" for k, v in new.items()
-             if (k in ("method", "env.name") or k.startswith("model.")) and old.get(k) != v]
+             if (k in ("method", "env.name", "env.agent_centric") or k.startswith("model.")) and old.get(k) != v]
     if diffs:
         raise ConfigError(f"init_from={cfg.init_from!r} was trained with other models than this run would build "
                           f"({'; '.join(diffs)}): set these keys as the checkpoint has them, or init_from=''")
