@@ -828,3 +828,21 @@ def test_agent_centric_is_a_grid_setting_kept_by_evaluation(tmp_path, tiny_check
     save_checkpoint(tmp_path / "old.pt", state)
     env, _policy, info = load_policy_for_eval(tmp_path / "old.pt", None, 2, seed=10_000)
     assert env.base_env.agent_centric is False and info["settings"]["agent_centric"] is False
+
+
+def test_wrong_given_through_script_hand_computed(tmp_path):
+    """scripts/wrong_given_through.py: per window the means of the three Expert logs and wrong / (ab * through),
+    hand-computed on a fake run folder; a folder without logs exits 2 naming it."""
+    expert = tmp_path / "run" / "logs" / "scalars" / "train" / "expert"
+    expert.mkdir(parents=True)
+    logs = {"wrong_branch": [(50, 0.2), (100, 0.4), (150, 0.1)], "queried_ab": [(50, 1.0), (100, 0.5), (150, 0.8)],
+            "through_after_ab": [(50, 0.5), (100, 0.5), (150, 0.25)]}
+    for name, rows in logs.items():
+        (expert / f"{name}.csv").write_text("".join(f"{f},{v}\n" for f, v in rows))
+    res = _run([REPO / "scripts" / "wrong_given_through.py", tmp_path / "run", "--window", 100, "--every", 100])
+    assert res.returncode == 0, res.stderr
+    lines = [ln for ln in res.stdout.splitlines() if ln.startswith("| 0.0")]
+    # window (0, 100]: wrong 0.3, ab 0.75, through 0.5 -> 0.3 / 0.375 = 0.80; (100, 200]: 0.1 / (0.8 * 0.25) = 0.50
+    assert lines == ["| 0.0M | 0.300 | 0.750 | 0.500 | 0.80 |", "| 0.0M | 0.100 | 0.800 | 0.250 | 0.50 |"]
+    empty = _run([REPO / "scripts" / "wrong_given_through.py", tmp_path])
+    assert empty.returncode == 2 and "no training logs" in empty.stderr and str(tmp_path) in empty.stderr
