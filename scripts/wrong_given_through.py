@@ -14,7 +14,9 @@ and ``wrong / (ab * through)``, an estimate of P(wrong-branch end | through) wit
 follows the branch the Expert reading favoured ends wrong in about 5% of these episodes (the Expert's error
 rate); one that picks between the two branches at random, in about half. The estimate counts every
 wrong-branch end against the through episodes (a wrong end on the way to the other disjunct would be counted
-too), so it is an upper bound when through is rare. Prints one table per run.
+too), so it is an upper bound when through is rare. Runs trained since ``expert/wrong_after_through`` exists
+(``laqbl_rl.metrics``) log the measured share as ``train/expert/wrong_after_through``; this script is for the
+logs from before it. Prints one table per run.
 """
 
 from __future__ import annotations

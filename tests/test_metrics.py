@@ -106,3 +106,34 @@ def test_qfr_is_none_when_the_policy_never_queries():
     s = m.summary()
     assert s["episodes"] >= 2 and s["queries_mean"] == 0
     assert s["qfr"] is None and s["query_failure_rate"] == 0.0
+
+
+def test_diagnostics_per_detector_hand_computed():
+    """The ab diagnostics of seven hand-built episodes (Expert 1-5, Beginner 6-7): queried ab, through, switched,
+    wrong after through (the share of through episodes that ended on a branch the truth did not take), wrong
+    branch, and how episodes end."""
+    from laqbl_rl.transforms.event_detector import BEGINNER
+
+    m = EpisodeMetrics(1)
+    #        ab  terminated reactive success kind
+    rows = [(1, True, True, True, EXPERT),     # through, on the truth's branch
+            (1, True, True, False, EXPERT),    # through, on the other branch: reward 0
+            (1, True, False, True, EXPERT),    # switched to the other disjunct
+            (0, True, False, True, EXPERT),    # never read ab (avoid)
+            (1, False, False, False, EXPERT),  # timeout after reading ab: neither through nor switched
+            (1, True, True, False, BEGINNER),  # through, wrong
+            (1, True, False, True, BEGINNER)]  # switched
+    for ab, term, reactive, success, kind in rows:
+        for k, v in (("ab_queries", ab), ("terminated", term), ("reactive", reactive), ("success", success),
+                     ("kind", kind), ("failed", False), ("return", float(success)), ("discounted_return", 0.0),
+                     ("length", 10), ("queries", 1), ("empty_queries", 0), ("empty_query_failures", 0),
+                     ("empty_visits", 0), ("completed_weight", 0.5)):
+            m.episodes[k].append(v)
+    s = m.summary()
+    assert s["expert/queried_ab"] == 4 / 5
+    assert s["expert/through_after_ab"] == 2 / 4 and s["expert/switched_after_ab"] == 1 / 4
+    assert s["expert/wrong_after_through"] == 1 / 2
+    assert s["expert/wrong_branch"] == 1 / 5
+    assert s["beginner/queried_ab"] == 1.0 and s["beginner/through_after_ab"] == 1 / 2
+    assert s["beginner/wrong_after_through"] == 1.0 and s["beginner/wrong_branch"] == 1 / 2
+    assert s["end/truth_completed"] == 4 / 7 and s["end/wrong_branch"] == 2 / 7 and s["end/timeout"] == 1 / 7

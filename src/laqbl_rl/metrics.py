@@ -38,6 +38,10 @@ detector only):
 ``<kind>/through_after_ab``        of those, the share that ended by completing (in the belief) the
                                    uncertain disjunct: the agent continued through
 ``<kind>/switched_after_ab``       of those, the share that ended by completing another disjunct
+``<kind>/wrong_after_through``     of the ``through_after_ab`` episodes, the share that ended on a branch the
+                                   truth did not take (reward 0): about 1 - p_high (0.05) with an Expert
+                                   when the agent follows the branch the reading favoured, about 0.5 when
+                                   it picks one of the two at random
 ``<kind>/wrong_branch``            share of episodes that ended on a believed branch the truth did not take
 =================================  ==================================================================
 
@@ -195,6 +199,9 @@ class EpisodeMetrics:
                                                if ab else math.nan)
             out[f"{name}/switched_after_ab"] = (sum(done_ok(i) and not e["reactive"][i] for i in ab) / len(ab)
                                                 if ab else math.nan)
+            through = [i for i in ab if done_ok(i) and e["reactive"][i]]
+            out[f"{name}/wrong_after_through"] = (sum(not e["success"][i] for i in through) / len(through)
+                                                  if through else math.nan)
             out[f"{name}/wrong_branch"] = sum(done_ok(i) and not e["success"][i] for i in rows) / len(rows)
         wrong = [i for i in range(n) if e["terminated"][i] and not e["failed"][i] and not e["success"][i]]
         out["end/truth_completed"] = sum(e["success"]) / n

@@ -72,6 +72,6 @@ def eval_run(run: str | Path, depth: str, episodes: int, seed: int, num_envs: in
     for n in parts:
         for k in ("return_mean", "reactivity", "reactivity_accuracy"):
             row[f"{n}/{k}"] = parts[n][k]
-        for k in ("queried_ab", "through_after_ab", "switched_after_ab", "wrong_branch"):
+        for k in ("queried_ab", "through_after_ab", "switched_after_ab", "wrong_after_through", "wrong_branch"):
             row[f"{n}/{k}"] = parts[n].get(f"{n}/{k}")
     return row
