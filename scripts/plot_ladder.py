@@ -56,10 +56,14 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--rows", nargs="+", default=list(ROWS), choices=sorted(QUANTITIES),
                    help=f"the quantities, one row each (default: {' '.join(ROWS)})")
+    p.add_argument("--share-axes", action="store_true",
+                   help="one x axis (frames) for all columns and one y axis per row, to compare tags by eye "
+                        "(default: each column its own x axis)")
     args = p.parse_args(argv)
     rows_shown = [QUANTITIES[r] for r in args.rows]
     fig, axes = plt.subplots(len(rows_shown), len(args.tags), figsize=(3.6 * len(args.tags), 2.0 * len(rows_shown)),
-                             squeeze=False, sharex="col")
+                             squeeze=False, sharex=True if args.share_axes else "col",
+                             sharey="row" if args.share_axes else False)
     found = 0
     for j, tag in enumerate(args.tags):
         folder = args.runs / ("ladder" if tag == "default" else f"ladder_{tag}")  # the lever-less runs: runs/ladder
