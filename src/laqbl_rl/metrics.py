@@ -195,11 +195,10 @@ class EpisodeMetrics:
             out[f"{name}/episodes"] = len(rows)
             out[f"{name}/return_mean"] = sum(e["return"][i] for i in rows) / len(rows)
             out[f"{name}/queried_ab"] = len(ab) / len(rows)
-            out[f"{name}/through_after_ab"] = (sum(done_ok(i) and e["reactive"][i] for i in ab) / len(ab)
-                                               if ab else math.nan)
+            through = [i for i in ab if done_ok(i) and e["reactive"][i]]
+            out[f"{name}/through_after_ab"] = len(through) / len(ab) if ab else math.nan
             out[f"{name}/switched_after_ab"] = (sum(done_ok(i) and not e["reactive"][i] for i in ab) / len(ab)
                                                 if ab else math.nan)
-            through = [i for i in ab if done_ok(i) and e["reactive"][i]]
             out[f"{name}/wrong_after_through"] = (sum(not e["success"][i] for i in through) / len(through)
                                                   if through else math.nan)
             out[f"{name}/wrong_branch"] = sum(done_ok(i) and not e["success"][i] for i in rows) / len(rows)

@@ -105,8 +105,8 @@ def map_tensordict(reset_td: TensorDictBase, propositions, belief: dict[Formula,
     td = reset_td[:1].expand(n).clone()
     obs = td.get(keys.OBSERVATION)
     if agent_centric:
-        if rows != cols or obs[0, -1, rows // 2, cols // 2] != 1:
-            raise ValueError("agent_centric=True needs a square map and a template with the agent at the centre "
+        if obs[0, -1, rows // 2, cols // 2] != 1:  # agent_centric_view checks the map's shape itself
+            raise ValueError("agent_centric=True needs a template with the agent at the centre "
                              "(reset the env without random_start)")
         obs.copy_(agent_centric_view(obs[:, :-1], torch.arange(n)))
     else:

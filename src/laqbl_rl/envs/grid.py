@@ -249,12 +249,11 @@ class GridLTLEnv(CellGridEnv):
 @functools.lru_cache(maxsize=8)
 def _centric_index(size: int, device: str) -> torch.Tensor:
     """int64 [size*size, size*size]: row = the agent's cell; entry j = the map cell shown at pixel j."""
-    centre = size // 2
     r = torch.arange(size, device=device)
-    # pixel (i, j) with the agent at (ar, ac) shows map cell ((i + ar - centre) % size, (j + ac - centre) % size)
-    rows = (r.view(size, 1, 1) + r.view(1, size, 1) - centre) % size  # [ar, i, 1]
-    cols = (r.view(size, 1, 1) + r.view(1, size, 1) - centre) % size  # [ac, j, 1]
-    cell = rows.view(size, 1, size, 1) * size + cols.view(1, size, 1, size)  # [ar, ac, i, j]
+    # pixel (i, j) with the agent at (ar, ac) shows map cell ((i + ar - centre) % size, (j + ac - centre) % size);
+    # shifted[a, i] = (i + a - centre) % size serves rows (a = ar) and columns (a = ac) alike
+    shifted = (r.view(size, 1) + r.view(1, size) - size // 2) % size
+    cell = shifted.view(size, 1, size, 1) * size + shifted.view(1, size, 1, size)  # [ar, ac, i, j]
     return cell.reshape(size * size, size * size)
 
 

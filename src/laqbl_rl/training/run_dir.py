@@ -14,7 +14,7 @@
   break the usual "always pass resume=true" restart of preempted jobs, which already starts a run that
   has no folder yet.)
 - a run that starts (does not resume) with ``init_from`` loads that checkpoint and refuses it unless its
-  method, env name and ``model.*`` settings are this run's (:func:`warm_start_state`).
+  method, env name, ``env.agent_centric`` and ``model.*`` settings are this run's (:func:`warm_start_state`).
 
 Only then does it change the folder: moves it aside if so decided, removes the temp files that a killed
 checkpoint save left (``checkpoint.pt.*.tmp``, and ``*.csv.tmp`` of an interrupted log truncation), drops
