@@ -26,6 +26,8 @@ env:
   bonus: 0.4            # r~
   bonus_start: null     # bonus schedule (beyond the paper): r~ from this to env.bonus over
   bonus_anneal_frames: 0 # this many training frames (null/0: env.bonus throughout, the paper)
+  bonus_gate: null      # the schedule's clock runs only while P(wrong | through), Expert, pooled over
+  bonus_gate_window: 50 # this many updates, is <= bonus_gate (needs async_collection=false; README "The bonus schedule")
   max_support: 8        # K
   max_nodes: 64         # N
   new_map_each_episode: false   # the pipe layout is fixed (true is rejected)

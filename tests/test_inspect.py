@@ -330,9 +330,12 @@ def test_browser_answers_two_queries_and_the_belief_follows_eq2(tmp_path):
                                           for r in d.find_elements(By.CSS_SELECTOR, "#belief tbody tr")} or None)
             log = wait.until(lambda d: [li.text for li in d.find_elements(By.CSS_SELECTOR, "#answer-log li")] or None)
             task = driver.find_element(By.ID, "task").text
-            assert driver.find_element(By.ID, "ended-by").text.startswith("step limit")
+            # read inside a wait as well (a full-suite run once read "\u2013" here right after done="yes"); a page
+            # that never shows the step limit still fails, by the wait's timeout with this message
+            ended = wait.until(lambda d: d.find_element(By.ID, "ended-by").text.startswith("step limit"),
+                               "the page never showed 'step limit' under 'ended by'")
         finally:
             driver.quit()
-    assert task == str(parse(DEMO_TASK[0]))
+    assert ended and task == str(parse(DEMO_TASK[0]))
     assert len(log) == 2 and "normal" in log[0] and "probably_abnormal" in log[1]
     assert_belief(shown, [option_output("normal"), option_output("probably_abnormal")])

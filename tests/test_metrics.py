@@ -137,3 +137,5 @@ def test_diagnostics_per_detector_hand_computed():
     assert s["beginner/queried_ab"] == 1.0 and s["beginner/through_after_ab"] == 1 / 2
     assert s["beginner/wrong_after_through"] == 1.0 and s["beginner/wrong_branch"] == 1 / 2
     assert s["end/truth_completed"] == 4 / 7 and s["end/wrong_branch"] == 2 / 7 and s["end/timeout"] == 1 / 7
+    # the counts behind wrong_after_through (what the trainer's bonus gate pools over batches)
+    assert m.through_counts(EXPERT) == (2, 1) and m.through_counts(BEGINNER) == (1, 1)

@@ -182,6 +182,22 @@ class EpisodeMetrics:
         out.update(self._diagnostics())
         return out
 
+    def _through(self, ab: list[int]) -> list[int]:
+        """Of the episodes ``ab`` (indices, each with an ab-cell query), those that went through: ended by
+        completing, in the belief, the uncertain disjunct (the ``through_after_ab`` episodes)."""
+        e = self.episodes
+        return [i for i in ab if e["terminated"][i] and not e["failed"][i] and e["reactive"][i]]
+
+    def through_counts(self, kind: int = EXPERT) -> tuple[int, int]:
+        """``(through, wrong)``: the episodes of detector ``kind`` that queried an ab cell and went through,
+        and how many of them ended on a branch the truth did not take; ``wrong / through`` is
+        ``<kind>/wrong_after_through``. The counts, so that several batches can be pooled (the trainer's
+        bonus gate, :class:`~laqbl_rl.training.bonus_gate.BonusGate`)."""
+        e = self.episodes
+        ab = [i for i in range(len(e["return"])) if e["kind"][i] == kind and e["ab_queries"][i] > 0]
+        through = self._through(ab)
+        return len(through), sum(not e["success"][i] for i in through)
+
     def _diagnostics(self) -> dict[str, float]:
         e = self.episodes
         n = len(e["return"])
@@ -195,7 +211,7 @@ class EpisodeMetrics:
             out[f"{name}/episodes"] = len(rows)
             out[f"{name}/return_mean"] = sum(e["return"][i] for i in rows) / len(rows)
             out[f"{name}/queried_ab"] = len(ab) / len(rows)
-            through = [i for i in ab if done_ok(i) and e["reactive"][i]]
+            through = self._through(ab)
             out[f"{name}/through_after_ab"] = len(through) / len(ab) if ab else math.nan
             out[f"{name}/switched_after_ab"] = (sum(done_ok(i) and not e["reactive"][i] for i in ab) / len(ab)
                                                 if ab else math.nan)

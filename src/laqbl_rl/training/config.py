@@ -42,6 +42,12 @@ class EnvConfig(PipeOptions):
 
     name: str = "grid"  #: grid | pipe
     num_envs: int = 16  #: envs stepped together in the collector's batched env
+    #: the bonus gate (beyond the paper: README "The bonus schedule", training.bonus_gate): the schedule's
+    #: clock runs only while P(wrong | through) with an Expert, pooled over the last bonus_gate_window updates,
+    #: is <= bonus_gate; null: the clock is the frame count. Needs env.bonus_start and
+    #: collector.async_collection=false (the trainer sets the clock of the env it collects with)
+    bonus_gate: float | None = None
+    bonus_gate_window: int = 50  #: updates pooled by the bonus gate
 
 
 @dataclass
@@ -184,6 +190,20 @@ class TrainConfig:
         if self.env.bonus_start is None and self.env.bonus_anneal_frames != 0:
             raise ConfigError(f"env.bonus_anneal_frames={self.env.bonus_anneal_frames} without env.bonus_start: set "
                               "env.bonus_start (r~ at frame 0), or env.bonus_anneal_frames=0")
+        if self.env.bonus_gate is not None:
+            if not 0.0 <= self.env.bonus_gate <= 1.0:
+                raise ConfigError(f"env.bonus_gate is a probability (the largest P(wrong | through) at which the "
+                                  f"bonus schedule runs): it must be in [0, 1], got {self.env.bonus_gate}")
+            if self.env.bonus_start is None:
+                raise ConfigError("env.bonus_gate gates the bonus schedule: set env.bonus_start and "
+                                  "env.bonus_anneal_frames too, or env.bonus_gate=null")
+            if self.collector.async_collection:
+                raise ConfigError("env.bonus_gate needs collector.async_collection=false: the trainer sets the "
+                                  "schedule's clock on the env it collects with, which a worker process's copy "
+                                  "is not")
+            if self.env.bonus_gate_window < 1:
+                raise ConfigError(f"env.bonus_gate_window (updates pooled) must be >= 1, got "
+                                  f"{self.env.bonus_gate_window}")
         for name, value in (("env.max_support", self.env.max_support), ("env.max_steps", self.env.max_steps)):
             if value < 1:
                 raise ConfigError(f"{name} must be >= 1, got {value}")

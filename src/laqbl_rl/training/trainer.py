@@ -25,13 +25,15 @@ from ..belief import annealed_bonus
 from ..methods import QUERY_PHASE
 from ..metrics import EpisodeMetrics
 from ..models import value_operator
+from ..transforms import EXPERT, BeliefProgression
 from .advantage import decision_point_gae
+from .bonus_gate import BonusGate
 from .build import AgentModels, build_models, make_env_for
 from .checkpoint import load_models, rng_state, save_checkpoint, set_rng_state
 from .config import TrainConfig, to_dict
 from .run_dir import open_run
 
-__all__ = ["AgentModels", "build_models", "make_env_for", "ppo_step", "train"]
+__all__ = ["AgentModels", "build_models", "make_env_for", "ppo_step", "set_bonus_clock", "train"]
 
 
 def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int, frames_done: int = 0):
@@ -200,9 +202,10 @@ def train(cfg: TrainConfig) -> dict:
     # writes config.json (run_dir.py)
     frames, updates, state, run_dir, ckpt_path, logger, warm = open_run(cfg)
     torch.manual_seed(cfg.seed)
+    gate = _bonus_gate(cfg, state)  # None: r~'s schedule runs on the frame count
     # a resumed run starts fresh episodes from a seed of its own (the map stays: map_seed = cfg.seed)
     env = make_env_for(cfg, cfg.env.num_envs, cfg.seed + 1_000_003 * updates, map_seed=cfg.seed,
-                       frames_done=frames)
+                       frames_done=frames if gate is None else gate.clock)
     models = build_models(cfg, env)
     learners = _make_learners(cfg, models)
     if warm is not None:
@@ -230,7 +233,8 @@ def train(cfg: TrainConfig) -> dict:
     def checkpoint():
         save_checkpoint(ckpt_path, {"models": models.state_dict(), "frames": frames, "updates": updates,
                                     "optimizers": {ln.key: ln.optim.state_dict() for ln in learners},
-                                    "rng": rng_state(), "config": to_dict(cfg)})
+                                    "rng": rng_state(), "config": to_dict(cfg),
+                                    **({} if gate is None else {"bonus_gate": gate.state_dict()})})
 
     try:
         for batch in collector:
@@ -240,13 +244,17 @@ def train(cfg: TrainConfig) -> dict:
             episodes.update_batch(batch)
             losses = ppo_step(batch, learners, cfg)
             collector.update_policy_weights_()
+            bonus_frames = frames if gate is None else gate.clock  # the schedule's clock at this batch's resets
+            if gate is not None:  # r~'s clock runs only while through is read (training.bonus_gate)
+                gate.update(*episodes.through_counts(EXPERT), batch.numel())
+                set_bonus_clock(env, gate.clock)
             frames += batch.numel()
             updates += 1
             # -- logging and checkpoints -------------------------------------------------------------
             now = time.perf_counter()
             fps = batch.numel() / (now - t_last)
             t_last = now
-            metrics_out = _log(logger, frames, episodes.summary(), losses, fps, batch, cfg)
+            metrics_out = _log(logger, frames, episodes.summary(), losses, fps, batch, cfg, bonus_frames, gate)
             if bar is not None:
                 bar.update(batch.numel())
                 bar.set_postfix(ret=f"{metrics_out.get('return_mean', float('nan')):.3f}", fps=f"{fps:.0f}")
@@ -268,14 +276,41 @@ def _progress(cfg: TrainConfig, frames: int):
     return tqdm(total=cfg.collector.total_frames, initial=frames, unit="frames", dynamic_ncols=True)
 
 
-def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, cfg: TrainConfig) -> dict:
+def _bonus_gate(cfg: TrainConfig, state: dict | None) -> BonusGate | None:
+    """The run's bonus gate (``env.bonus_gate``), with a resumed run's clock and window; None without one."""
+    if cfg.env.bonus_gate is None:
+        return None
+    gate = BonusGate(cfg.env.bonus_gate, cfg.env.bonus_gate_window)
+    if state is not None and "bonus_gate" in state:
+        gate.load_state_dict(state["bonus_gate"])
+    return gate
+
+
+def set_bonus_clock(env, frames: int) -> None:
+    """Set the bonus schedule's clock of ``env``'s :class:`~laqbl_rl.transforms.BeliefProgression`: the
+    episodes it resets from now on pay r~ annealed at ``frames`` (it counts on from there as it steps)."""
+    beliefs = [t for t in getattr(env, "transform", ()) if isinstance(t, BeliefProgression)]
+    if not beliefs:
+        raise RuntimeError(f"set_bonus_clock: {type(env).__name__} has no BeliefProgression in its transforms (the "
+                           "bonus gate drives the env the trainer built with make_env_for)")
+    for t in beliefs:
+        t.frames = int(frames)
+
+
+def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, cfg: TrainConfig,
+         bonus_frames: int | None = None, gate: BonusGate | None = None) -> dict:
     out: dict[str, float] = {"frames": frames, "fps": fps}
     for k, v in episodes.items():
         if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v)):
             out[f"train/{k}" if k != "return_mean" else "return_mean"] = float(v)
     if cfg is not None and cfg.env.bonus_start is not None:  # the schedule: r~ of the episodes reset in this batch
-        out["train/bonus"] = annealed_bonus(frames - batch.numel(), cfg.env.bonus, cfg.env.bonus_start,
-                                            cfg.env.bonus_anneal_frames)
+        clock = frames - batch.numel() if bonus_frames is None else bonus_frames
+        out["train/bonus"] = annealed_bonus(clock, cfg.env.bonus, cfg.env.bonus_start, cfg.env.bonus_anneal_frames)
+    if gate is not None:  # after this update: the pooled rate, whether the clock ran, the clock
+        if not math.isnan(gate.rate):
+            out["train/bonus_gate_rate"] = gate.rate
+        out["train/bonus_gate_open"] = float(gate.is_open)
+        out["train/bonus_clock"] = float(gate.clock)
     phase = batch.get(keys.PHASE, None)
     if phase is not None and keys.QUERY in batch.keys():
         on_query = phase == QUERY_PHASE
