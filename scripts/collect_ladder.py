@@ -55,6 +55,7 @@ def main(argv=None) -> int:
                "agent_centric": cfg.get("env", {}).get("agent_centric", False),
                "bonus": cfg.get("env", {}).get("bonus"), "bonus_start": cfg.get("env", {}).get("bonus_start"),
                "bonus_anneal_frames": cfg.get("env", {}).get("bonus_anneal_frames"),
+               "bonus_gate": cfg.get("env", {}).get("bonus_gate"),
                "query_normalize_advantage": cfg.get("loss", {}).get("query_normalize_advantage"),
                "top_branch_feature": cfg.get("model", {}).get("top_branch_feature"),
                # the evaluated checkpoint's frames (evaluations before that key: the run's budget)

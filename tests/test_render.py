@@ -231,3 +231,20 @@ def test_video_of_a_pipe_checkpoint_shows_the_hand_camera(tmp_path, capsys, monk
     cam = frames[-1][BANNER_H: BANNER_H + 240, :320].astype(int)
     want = seen[-1].repeat(4, 0).repeat(4, 1).astype(int)
     assert np.abs(cam - want).mean() < 8  # the GIF's palette quantises colours a little
+
+
+def test_record_video_seeds_the_draws_and_leaves_the_callers_generator(tmp_path):
+    """Same seed, same episodes (the draws of a sampling policy start from the seed); torch's global generator
+    is as the caller left it."""
+    from laqbl_rl.render import record_video
+
+    def episodes(name):
+        env = make_grid_env(1, "ours", 4, query_failure_prob=0.0, max_steps=12)
+        out = record_video(env, lambda td: env.rand_action(td), tmp_path / f"{name}.gif", episodes=2, seed=7)
+        return out["video_episodes"]
+
+    torch.manual_seed(123)
+    before = torch.get_rng_state()
+    first, second = episodes("a"), episodes("b")
+    assert torch.equal(torch.get_rng_state(), before)
+    assert first == second and len(first) == 2

@@ -240,12 +240,14 @@ def write_video(path, frames: list[np.ndarray], fps: float = 4.0, ends: list[int
 def record_video(env, policy, path, episodes: int = 1, fps: float = 4.0, title: str = "",
                  seed: int | None = None) -> dict:
     """Check ``path``, record ``episodes`` episodes of ``policy`` on the one-env ``env``, write them to
-    ``path``; returns ``{"video": path, "video_frames": n, "video_episodes": [...]}``. ``seed`` seeds
-    torch's global generator, which a learned policy samples its actions from (the env has its own seeds),
-    so that the same command writes the same video."""
+    ``path``; returns ``{"video": path, "video_frames": n, "video_episodes": [...]}``. ``seed``: the policy's
+    action draws (torch's generator, which a learned policy samples from; the env has its own seeds) start
+    from ``torch.manual_seed(seed)`` inside ``torch.random.fork_rng()``, as ``evaluate``'s, so that the same
+    command writes the same video and the caller's generator is left as it was."""
     check_video_path(path)
-    if seed is not None:
-        torch.manual_seed(seed)
-    rec = EpisodeRecorder(env, title).record(policy, episodes)
+    with torch.random.fork_rng(devices=[], enabled=seed is not None):
+        if seed is not None:
+            torch.manual_seed(seed)
+        rec = EpisodeRecorder(env, title).record(policy, episodes)
     write_video(path, rec.frames, fps, rec.episode_ends)
     return {"video": str(path), "video_frames": len(rec.frames), "video_episodes": rec.episodes}
