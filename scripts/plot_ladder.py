@@ -28,6 +28,8 @@ QUANTITIES = {
     "followed": ("train/expert/through_after_ab", "followed an Expert reading"),
     "bonus": ("train/bonus", "r~ of the episodes"),
     "wrong": ("train/expert/wrong_branch", "wrong-branch ends (Expert)"),
+    "wrong_after_through": ("train/expert/wrong_after_through", "P(wrong | through), Expert"),
+    "gate_rate": ("train/bonus_gate_rate", "bonus gate's pooled P(wrong | through)"),
     "queries": ("train/queries_mean", "queries per episode"),
     "query_entropy": ("query/entropy", "query policy entropy"),
     "action_entropy": ("action/entropy", "action policy entropy"),
