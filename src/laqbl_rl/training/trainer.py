@@ -244,7 +244,7 @@ def train(cfg: TrainConfig) -> dict:
             episodes.update_batch(batch)
             losses = ppo_step(batch, learners, cfg)
             collector.update_policy_weights_()
-            bonus_frames = frames if gate is None else gate.clock  # the schedule's clock at this batch's resets
+            bonus_frames = None if gate is None else gate.clock  # the gated clock at this batch's resets
             if gate is not None:  # r~'s clock runs only while through is read (training.bonus_gate)
                 gate.update(*episodes.through_counts(EXPERT), batch.numel())
                 set_bonus_clock(env, gate.clock)
@@ -304,7 +304,7 @@ def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, c
         if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v)):
             out[f"train/{k}" if k != "return_mean" else "return_mean"] = float(v)
     if cfg is not None and cfg.env.bonus_start is not None:  # the schedule: r~ of the episodes reset in this batch
-        clock = frames - batch.numel() if bonus_frames is None else bonus_frames
+        clock = frames - batch.numel() if bonus_frames is None else bonus_frames  # ungated: the batch's first frame
         out["train/bonus"] = annealed_bonus(clock, cfg.env.bonus, cfg.env.bonus_start, cfg.env.bonus_anneal_frames)
     if gate is not None:  # after this update: the pooled rate, whether the clock ran, the clock
         if not math.isnan(gate.rate):
