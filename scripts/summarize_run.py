@@ -1,6 +1,8 @@
 """Print a run's learning curve at a few points (moving average of the last ``--window`` updates).
 
-    .venv/bin/python scripts/summarize_run.py runs/ladder/l1_pd094 [--window 20] [--points 8]
+    .venv/bin/python scripts/summarize_run.py runs/ladder/l1_pd094 [--window 20] [--points 8 | --every 10]
+
+``--every K``: a row after every K-th update instead of ``--points`` evenly spaced rows.
 """
 
 from __future__ import annotations
@@ -9,7 +11,8 @@ import argparse
 import csv
 from pathlib import Path
 
-COLUMNS = ("return_mean", "train/reactivity", "train/reactivity_accuracy", "train/expert/through_after_ab",
+COLUMNS = ("return_mean", "train/beginner/return_mean", "train/queries_mean", "train/reactivity",
+           "train/reactivity_accuracy", "train/expert/through_after_ab",
            "train/beginner/switched_after_ab", "train/beginner/queried_ab", "train/end/wrong_branch",
            "train/end/query_failure", "train/end/timeout", "action/entropy", "query/entropy", "action/kl_approx", "fps")
 
@@ -27,13 +30,18 @@ def main() -> None:
     p.add_argument("runs", nargs="+", type=Path)
     p.add_argument("--window", type=int, default=20)
     p.add_argument("--points", type=int, default=8)
+    p.add_argument("--every", type=int, default=0, help="a row after every this many updates (0: --points rows)")
     args = p.parse_args()
+    if args.window < 1 or args.points < 1 or args.every < 0:
+        p.error("--window and --points must be >= 1, --every >= 0")
     for run in args.runs:
         curves = {c: read(run, c) for c in COLUMNS}
         n = len(curves["return_mean"])
         print(f"{run}  ({n} updates)")
         print("  frames   " + "  ".join(c.split("/", 1)[-1][:14].rjust(14) for c in COLUMNS))
-        for i in sorted({max(args.window, n * (k + 1) // args.points) for k in range(args.points)}):
+        ends = (range(args.every, n + 1, args.every) if args.every else
+                sorted({max(args.window, n * (k + 1) // args.points) for k in range(args.points)}))
+        for i in ends:
             if i > n:
                 continue
             row = []
