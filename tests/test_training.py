@@ -846,3 +846,33 @@ def test_wrong_given_through_script_hand_computed(tmp_path):
     assert lines == ["| 0.0M | 0.300 | 0.750 | 0.500 | 0.80 |", "| 0.0M | 0.100 | 0.800 | 0.250 | 0.50 |"]
     empty = _run([REPO / "scripts" / "wrong_given_through.py", tmp_path])
     assert empty.returncode == 2 and "no training logs" in empty.stderr and str(tmp_path) in empty.stderr
+
+
+def test_zero_critic_coefficient_trains_the_actor_and_leaves_the_critic_head(tmp_path):
+    """loss.critic_coeff=0: ClipPPOLoss writes no loss_critic; the update still runs (it used to fail with a
+    KeyError), moves the actor head and leaves each critic head exactly as it was."""
+    import copy
+
+    from laqbl_rl.training import trainer as tm
+
+    cfg = from_dict({"env": {"num_envs": 4}, "optim": {"lr": 0.01}, "loss": {"critic_coeff": 0.0, "epochs": 1},
+                     "collector": {"frames_per_batch": 256, "total_frames": 256, "async_collection": False},
+                     "logger": {"log_dir": str(tmp_path), "progress_bar": False}})
+    env = tm.make_env_for(cfg, 4, 0, map_seed=0)
+    models = tm.build_models(cfg, env)
+    learners = tm._make_learners(cfg, models)
+    collector = tm.make_collector(cfg, env, models.policy, 256, seed=0)
+    try:
+        batch = next(iter(collector))
+    finally:
+        collector.shutdown()
+    before = copy.deepcopy(models.state_dict())
+    out = tm.ppo_step(batch, learners, cfg)
+    after = models.state_dict()
+    assert set(out) == {"action", "query"} and out["action"]["loss_critic"] == 0.0
+    for key in ("action", "query"):
+        critic = [k for k in after if k.startswith(f"policies.{key}.module.2.")]  # the critic head
+        actor = [k for k in after if k.startswith(f"policies.{key}.module.1.")]
+        assert critic and actor
+        assert all(torch.equal(before[k], after[k]) for k in critic)
+        assert any(not torch.equal(before[k], after[k]) for k in actor)

@@ -162,6 +162,7 @@ def _minibatch_keys(ln: _Learner) -> list:
 
 
 _TERMS = ("loss_objective", "loss_critic", "loss_entropy", "entropy", "clip_fraction", "kl_approx")
+_LOSS_TERMS = ("loss_objective", "loss_critic", "loss_entropy")
 
 
 def ppo_step(batch, learners: list[_Learner], cfg: TrainConfig) -> dict[str, dict[str, float]]:
@@ -180,7 +181,8 @@ def ppo_step(batch, learners: list[_Learner], cfg: TrainConfig) -> dict[str, dic
             for idx in torch.randperm(data.shape[0]).split(cfg.loss.minibatch_size):
                 mb = ln.trunk(data[idx])  # <key>_features, once for both heads
                 terms = ln.loss(mb)
-                loss = terms["loss_objective"] + terms["loss_critic"] + terms["loss_entropy"]
+                # ClipPPOLoss leaves out a term whose coefficient is 0 (loss.critic_coeff=0: the critic stays fixed)
+                loss = sum(terms[k] for k in _LOSS_TERMS if k in terms.keys())
                 ln.optim.zero_grad()
                 loss.backward()
                 grad = torch.nn.utils.clip_grad_norm_(ln.optim.param_groups[0]["params"], cfg.optim.max_grad_norm)
