@@ -42,11 +42,11 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from tensordict import TensorDict
+from tensordict.nn import InteractionType, set_interaction_type
 
 from laqbl_rl import keys
 from laqbl_rl.methods import MOVE_PHASE
 from laqbl_rl.metrics import EpisodeMetrics
-from laqbl_rl.models.actor_critic import BELIEF_KEYS
 from laqbl_rl.policies import ScriptedPolicy
 from laqbl_rl.policies.scripted import SCRIPTED_POLICIES
 from laqbl_rl.training import from_dict
@@ -56,7 +56,6 @@ from laqbl_rl.training.checkpoint import load_checkpoint, load_models, save_chec
 from laqbl_rl.training.config import to_dict
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
-INPUT_KEYS = (keys.OBSERVATION, *BELIEF_KEYS)
 
 
 def compose_config(overrides: list[str]):
@@ -73,6 +72,7 @@ class Learner:
     def __init__(self, op, key: str, phase: int, lr: float):
         self.key, self.phase = key, phase
         self.trunk = op.module[0]
+        self.in_keys = list(self.trunk.in_keys)  # what the trunk reads (observation and belief keys)
         self.logits = op.get_policy_head().module[0]  # TensorDictModule: features -> <key>_logits
         params = list(self.trunk.parameters()) + list(self.logits.parameters())
         self.optim = torch.optim.Adam(params, lr=lr)
@@ -81,14 +81,14 @@ class Learner:
         self.buffer: TensorDict | None = None
 
     def features(self, td: TensorDict) -> TensorDict:
-        td = td.select(*INPUT_KEYS).clone(False)
+        td = td.select(*self.in_keys).clone(False)
         with torch.no_grad():
             self.trunk(td)
         return td
 
-    def values(self, td: TensorDict) -> torch.Tensor:
+    def values_of_features(self, feats: TensorDict) -> torch.Tensor:
         with torch.no_grad():
-            return self.value_head(self.features(td)).get(f"{self.key}_value").reshape(-1)
+            return self.value_head(feats.clone(False)).get(f"{self.key}_value").reshape(-1)
 
     def fit_critic(self, traj: dict, gamma: float, discount: str, steps: int, minibatch: int) -> float:
         """Regress the critic head (not the shared trunk: the actor's features stay as cloned) on the Monte
@@ -99,17 +99,17 @@ class Learner:
         own = phase == self.phase
         value = torch.zeros(b * t)
         rows = own.reshape(-1).nonzero().squeeze(-1)
-        value[rows] = self.values(inputs.reshape(-1)[rows])
+        feats = self.features(inputs.reshape(-1)[rows])  # the trunk once per own step: values, then inputs
+        value[rows] = self.values_of_features(feats)
         last_inputs, last_phase = traj["last"]
         next_own = last_phase == self.phase
         next_value = torch.zeros(b)
         if next_own.any():
-            next_value[next_own] = self.values(last_inputs[next_own])
+            next_value[next_own] = self.values_of_features(self.features(last_inputs[next_own]))
         _adv, target, valid = decision_point_gae(traj["reward"], traj["done"], own, value.reshape(b, t), next_value,
                                                  next_own, gamma, 1.0, discount)
-        keep = (own & valid).reshape(-1).nonzero().squeeze(-1)
-        data = self.features(inputs.reshape(-1)[keep])
-        data.set("target", target.reshape(-1)[keep])
+        data = feats[valid.reshape(-1)[rows]]
+        data.set("target", target.reshape(-1)[rows][valid.reshape(-1)[rows]])
         total = 0.0
         for _ in range(steps):
             mb = data[torch.randint(data.shape[0], (min(minibatch, data.shape[0]),))]
@@ -122,7 +122,7 @@ class Learner:
         return total / max(steps, 1)
 
     def logits_of(self, td: TensorDict) -> torch.Tensor:
-        td = td.select(*INPUT_KEYS).clone(False)
+        td = td.select(*self.in_keys).clone(False)
         self.trunk(td)
         self.logits(td)
         return td.get(f"{self.key}_logits")
@@ -148,19 +148,20 @@ def run_round(env, td, scripted, policy, learners, beta: float, steps: int, metr
     trajectory): the trajectory holds ``inputs`` [B, T] (the trunks' input keys), ``phase``, ``reward``,
     ``done`` [B, T] and ``last`` (the inputs and phase of the state after the last step)."""
     b = env.batch_size[0]
+    input_keys = list(dict.fromkeys(k for ln in learners for k in ln.in_keys))
     labelled = {ln.phase: [] for ln in learners}
     inputs, phases, rewards, dones = [], [], [], []
     for _ in range(steps):
         scripted(td)
         label = {ln.key: td.get(ln.key).clone() for ln in learners}
         phase = td.get(keys.PHASE)
-        step_inputs = td.select(*INPUT_KEYS).clone()
+        step_inputs = td.select(*input_keys).clone()
         inputs.append(step_inputs)
         phases.append(phase.clone())
         for ln in learners:
             rows = phase == ln.phase
             if rows.any():
-                s = step_inputs[rows].clone()
+                s = step_inputs[rows]  # indexing by a mask copies
                 s.set("label", label[ln.key][rows])
                 labelled[ln.phase].append(s)
         with torch.no_grad():
@@ -174,7 +175,7 @@ def run_round(env, td, scripted, policy, learners, beta: float, steps: int, metr
         rewards.append(nxt.get(keys.REWARD).reshape(b))
         dones.append(nxt.get(keys.DONE).reshape(b))
     traj = {"inputs": torch.stack(inputs, 1), "phase": torch.stack(phases, 1), "reward": torch.stack(rewards, 1),
-            "done": torch.stack(dones, 1), "last": (td.select(*INPUT_KEYS).clone(), td.get(keys.PHASE).clone())}
+            "done": torch.stack(dones, 1), "last": (td.select(*input_keys).clone(), td.get(keys.PHASE).clone())}
     return td, {p: torch.cat(v) for p, v in labelled.items() if v}, traj
 
 
@@ -226,11 +227,8 @@ def main(argv=None) -> None:
     scripted = ScriptedPolicy(env, args.behaviour)
     learners = [Learner(models.policies[k], k, phase, args.lr) for k, phase in models.phases.items()]
     policy = models.policy
-    log = open(args.log, "a") if args.log else None
     td = env.reset()
     t0 = time.perf_counter()
-    from tensordict.nn import InteractionType, set_interaction_type
-
     for r in range(args.rounds):
         beta = max(0.0, 1.0 - r / args.beta_rounds)
         metrics = EpisodeMetrics(args.num_envs)
@@ -244,7 +242,7 @@ def main(argv=None) -> None:
             ln.add(new[ln.phase], args.buffer)
             row[f"{ln.key}/loss"] = ln.train(args.grad_steps, args.minibatch)
             row[f"{ln.key}/buffer"] = ln.buffer.shape[0]
-            if beta == 0.0 and args.critic_steps:  # the learners' own episodes: their returns are the critics' targets
+            if beta == 0.0 and args.critic_steps:  # the learners' own episodes: their returns are the targets
                 row[f"{ln.key}/critic_loss"] = ln.fit_critic(traj, cfg.loss.gamma, cfg.loss.discount,
                                                              args.critic_steps, args.minibatch)
         summary = metrics.summary()
@@ -254,9 +252,9 @@ def main(argv=None) -> None:
                 v = summary[k]
                 row[k] = None if v is None or (isinstance(v, float) and math.isnan(v)) else v
         print(json.dumps(row), flush=True)
-        if log:
-            log.write(json.dumps(row) + "\n")
-            log.flush()
+        if args.log:
+            with open(args.log, "a") as log:
+                log.write(json.dumps(row) + "\n")
         if (r + 1) % args.save_every == 0 or r + 1 == args.rounds:
             save_checkpoint(out, {"models": models.state_dict(), "frames": 0, "updates": 0, "config": to_dict(cfg),
                                   "cloned_from": args.behaviour, "rounds": r + 1})
