@@ -58,9 +58,12 @@ loss:
   query_entropy_coeff: null
 
 optim:
+  name: adam  # adam (the paper's) | sgd (beyond the paper; with momentum)
   lr: 0.0003
+  momentum: 0.0  # sgd only
   eps: 1.0e-8
   max_grad_norm: 0.5
+  query_lr: null  # the query policy's own lr (null: lr; 0 holds it fixed; beyond the paper)
 
 model:
   belief_confidence: false  # append max_psi b(psi) to the policies' features (beyond the paper)

@@ -1,25 +1,19 @@
 """scripts/clone_scripted.py: DAgger cloning of a scripted policy into the run's models (README, "Results",
 "Can the models represent the reactive policy?")."""
 
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import pytest
 import torch
+from _scripts import load_script
 
 from laqbl_rl.evaluate import evaluate
 from laqbl_rl.training.checkpoint import load_checkpoint, load_policy_for_eval
 
-REPO = Path(__file__).resolve().parents[1]
-
 
 def _script():
-    spec = importlib.util.spec_from_file_location("clone_scripted", REPO / "scripts" / "clone_scripted.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("clone_scripted")
 
 
 ONE_TASK = ["+experiment=ladder_one_task", "seed=0", "threads=1"]

@@ -722,11 +722,62 @@ def test_query_actor_gets_its_own_entropy_and_normalisation_when_set(tmp_path):
     assert float(own["query"].entropy_coeff) == pytest.approx(0.05) and not own["query"].normalize_advantage
 
 
+def _first_batch(cfg, env, models):
+    """The first 256-frame batch of the run's collector (then shut down)."""
+    from laqbl_rl.training import trainer as tm
+
+    collector = tm.make_collector(cfg, env, models.policy, 256, seed=0)
+    try:
+        return next(iter(collector))
+    finally:
+        collector.shutdown()
+
+
+def test_optimizer_settings_reach_the_learners(tmp_path):
+    """optim.name picks Adam (default) or SGD (with optim.momentum); optim.query_lr is the query actor's step
+    size only: with 0 an update leaves pi^q (trunk, actor and critic heads) exactly as it was while pi^a
+    moves; null gives both actors optim.lr."""
+    import copy
+
+    from laqbl_rl.training import trainer as tm
+
+    def setup(**optim):
+        cfg = from_dict({"env": {"num_envs": 4}, "optim": optim, "loss": {"epochs": 1},
+                         "collector": {"frames_per_batch": 256, "total_frames": 256, "async_collection": False},
+                         "logger": {"log_dir": str(tmp_path), "progress_bar": False}})
+        env = tm.make_env_for(cfg, 4, 0, map_seed=0)
+        models = tm.build_models(cfg, env)
+        return cfg, env, models, tm._make_learners(cfg, models)
+
+    _, _, _, same = setup(lr=0.002)
+    assert [ln.optim.param_groups[0]["lr"] for ln in same] == [0.002, 0.002]
+    assert all(isinstance(ln.optim, torch.optim.Adam) for ln in same)
+    _, _, _, sgd = setup(name="sgd", lr=0.05, momentum=0.5)  # optim.name=sgd: plain steps, with momentum
+    assert all(isinstance(ln.optim, torch.optim.SGD) and ln.optim.param_groups[0]["momentum"] == 0.5 for ln in sgd)
+    cfg, env, models, learners = setup(lr=0.01, query_lr=0.0)
+    assert {ln.key: ln.optim.param_groups[0]["lr"] for ln in learners} == {"action": 0.01, "query": 0.0}
+    batch = _first_batch(cfg, env, models)
+    before = copy.deepcopy(models.state_dict())
+    tm.ppo_step(batch, learners, cfg)
+    after = models.state_dict()
+    query = [k for k in after if k.startswith("policies.query.")]
+    action = [k for k in after if k.startswith("policies.action.")]
+    assert query and action
+    assert all(torch.equal(before[k], after[k]) for k in query)
+    assert any(not torch.equal(before[k], after[k]) for k in action)
+
+
 @pytest.mark.parametrize("data, message", [
     ({"loss": {"query_entropy_coeff": -0.1}}, "loss.query_entropy_coeff must be >= 0"),
     ({"loss": {"entropy_coeff": -0.1}}, "loss.entropy_coeff must be >= 0"),
     ({"loss": {"query_normalize_advantage": "yes"}}, "loss.query_normalize_advantage must be true/false"),
     ({"method": "regular_query", "loss": {"query_entropy_coeff": 0.05}}, "has no query policy"),
+    ({"optim": {"query_lr": -1e-4}}, "optim.query_lr must be >= 0"),
+    ({"optim": {"name": "rmsprop"}}, "optim.name='rmsprop': choose one of"),
+    ({"optim": {"momentum": 0.9}}, "for optim.name=sgd only"),
+    ({"optim": {"name": "sgd", "momentum": 1.0}}, "must be in \\[0, 1\\)"),
+    ({"optim": {"lr": -1e-4}}, "optim.lr must be >= 0"),
+    ({"method": "regular_query", "optim": {"query_lr": 1e-4}}, "has no query policy"),
 ])
 def test_config_query_actor_settings_are_checked(data, message):
     with pytest.raises(ConfigError, match=message):
@@ -861,11 +912,7 @@ def test_zero_critic_coefficient_trains_the_actor_and_leaves_the_critic_head(tmp
     env = tm.make_env_for(cfg, 4, 0, map_seed=0)
     models = tm.build_models(cfg, env)
     learners = tm._make_learners(cfg, models)
-    collector = tm.make_collector(cfg, env, models.policy, 256, seed=0)
-    try:
-        batch = next(iter(collector))
-    finally:
-        collector.shutdown()
+    batch = _first_batch(cfg, env, models)
     before = copy.deepcopy(models.state_dict())
     out = tm.ppo_step(batch, learners, cfg)
     after = models.state_dict()

@@ -79,11 +79,21 @@ class LossConfig:
     query_entropy_coeff: float | None = None
 
 
+OPTIMIZERS = ("adam", "sgd")
+
+
 @dataclass
 class OptimConfig:
+    #: ``adam`` (the paper's, LTL2Action's) or ``sgd`` (plain gradient steps of size ``lr``, with ``momentum``;
+    #: beyond the paper: README, "Results", "Where PPO's steps go")
+    name: str = "adam"
     lr: float = 3e-4
+    momentum: float = 0.0  #: sgd only
     eps: float = 1e-8
     max_grad_norm: float = 0.5
+    #: the query policy's own Adam learning rate (beyond the paper; README, "Per-actor settings of the query
+    #: policy"); null: ``lr``, the paper's one setting for both. 0 holds pi^q (and its critic) fixed
+    query_lr: float | None = None
 
 
 @dataclass
@@ -227,12 +237,23 @@ class TrainConfig:
             value = getattr(self.loss, name)
             if value is not None and value < 0:
                 raise ConfigError(f"loss.{name} must be >= 0 (a weight on the entropy bonus), got {value}")
+        if self.optim.name not in OPTIMIZERS:
+            raise ConfigError(f"optim.name={self.optim.name!r}: choose one of {OPTIMIZERS}")
+        if not 0.0 <= self.optim.momentum < 1.0 or (self.optim.momentum and self.optim.name != "sgd"):
+            raise ConfigError(f"optim.momentum={self.optim.momentum} must be in [0, 1) and is for optim.name=sgd only")
+        for name in ("lr", "query_lr"):
+            value = getattr(self.optim, name)
+            if value is not None and value < 0:
+                raise ConfigError(f"optim.{name} must be >= 0 (Adam's step size; 0 holds the actor fixed), got {value}")
         from ..methods import method_spec
 
         if (self.loss.query_normalize_advantage is not None or self.loss.query_entropy_coeff is not None) and \
                 not method_spec(self.method).query_policy:
             raise ConfigError(f"loss.query_normalize_advantage / loss.query_entropy_coeff set the query policy's "
                               f"PPO, and method={self.method!r} has no query policy; leave them null")
+        if self.optim.query_lr is not None and not method_spec(self.method).query_policy:
+            raise ConfigError(f"optim.query_lr sets the query policy's learning rate, and method={self.method!r} "
+                              "has no query policy; leave it null")
         if self.logger.backend not in ("csv", "tensorboard", "none"):
             raise ConfigError(f"logger.backend={self.logger.backend!r}: choose csv, tensorboard or none")
         return self

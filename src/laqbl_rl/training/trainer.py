@@ -33,7 +33,7 @@ from .checkpoint import load_models, rng_state, save_checkpoint, set_rng_state
 from .config import TrainConfig, to_dict
 from .run_dir import open_run
 
-__all__ = ["AgentModels", "build_models", "make_env_for", "ppo_step", "set_bonus_clock", "train"]
+__all__ = ["AgentModels", "build_models", "make_env_for", "ppo_step", "set_bonus_clock", "train", "update_actor"]
 
 
 def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int, frames_done: int = 0):
@@ -113,7 +113,11 @@ def _make_learners(cfg: TrainConfig, models: AgentModels) -> list[_Learner]:
         loss.value_estimator = AdvantageRequired(key)  # never ClipPPOLoss's own GAE
         params = list({id(p): p for p in (*policy.parameters(), *loss.parameters())}.values())
         # fused: one kernel for all parameters (CPU and CUDA), the same maths as the default loop
-        optim = torch.optim.Adam(params, lr=cfg.optim.lr, eps=cfg.optim.eps, fused=True)
+        lr = cfg.optim.query_lr if key == keys.QUERY and cfg.optim.query_lr is not None else cfg.optim.lr
+        if cfg.optim.name == "sgd":
+            optim = torch.optim.SGD(params, lr=lr, momentum=cfg.optim.momentum)
+        else:
+            optim = torch.optim.Adam(params, lr=lr, eps=cfg.optim.eps, fused=True)
         out.append(_Learner(key, phase, policy.module[0], value_operator(policy), loss, optim))
     return out
 
@@ -167,33 +171,39 @@ _LOSS_TERMS = ("loss_objective", "loss_critic", "loss_entropy")
 
 def ppo_step(batch, learners: list[_Learner], cfg: TrainConfig) -> dict[str, dict[str, float]]:
     """One update on a collected batch ``[B, T]``: for each actor, advantages on its own decisions, then
-    ``loss.epochs`` passes of minibatches: trunk -> PPO loss on the heads -> backward -> clip -> Adam step.
-    Returns the mean of the loss terms per actor."""
+    ``loss.epochs`` passes of minibatches (:func:`update_actor`). Returns the mean of the loss terms per actor."""
     out = {}
     for ln in learners:
         mask = _advantages(batch, ln, cfg)
         data = batch.select(*_minibatch_keys(ln))[mask]  # this actor's own, complete decisions
-        sums, count = dict.fromkeys(_TERMS + ("grad_norm",), 0.0), 0
         adv = data.get(f"{ln.key}_advantage")  # its scale against the entropy bonus: README, "Training"
         stats = {"advantage_std": float(adv.std()) if adv.numel() > 1 else 0.0,
                  "advantage_abs_mean": float(adv.abs().mean()) if adv.numel() else 0.0}
-        for _ in range(cfg.loss.epochs):
-            for idx in torch.randperm(data.shape[0]).split(cfg.loss.minibatch_size):
-                mb = ln.trunk(data[idx])  # <key>_features, once for both heads
-                terms = ln.loss(mb)
-                # ClipPPOLoss leaves out a term whose coefficient is 0 (loss.critic_coeff=0: the critic stays fixed)
-                loss = sum(terms[k] for k in _LOSS_TERMS if k in terms.keys())
-                ln.optim.zero_grad()
-                loss.backward()
-                grad = torch.nn.utils.clip_grad_norm_(ln.optim.param_groups[0]["params"], cfg.optim.max_grad_norm)
-                ln.optim.step()
-                for k in _TERMS:
-                    if k in terms.keys():
-                        sums[k] += float(terms[k].detach().mean())
-                sums["grad_norm"] += float(grad)
-                count += 1
-        out[ln.key] = {**{k: v / max(count, 1) for k, v in sums.items()}, **stats}
+        out[ln.key] = {**update_actor(ln, data, cfg), **stats}
     return out
+
+
+def update_actor(ln: _Learner, data, cfg: TrainConfig) -> dict[str, float]:
+    """PPO on one actor's decisions ``data`` [N] (with ``<key>_advantage`` / ``_value`` / ``_value_target``):
+    ``loss.epochs`` passes of shuffled minibatches: trunk -> PPO loss on the heads -> backward -> clip ->
+    Adam step. Returns the mean of the loss terms and of the gradient norm."""
+    sums, count = dict.fromkeys(_TERMS + ("grad_norm",), 0.0), 0
+    for _ in range(cfg.loss.epochs):
+        for idx in torch.randperm(data.shape[0]).split(cfg.loss.minibatch_size):
+            mb = ln.trunk(data[idx])  # <key>_features, once for both heads
+            terms = ln.loss(mb)
+            # ClipPPOLoss leaves out a term whose coefficient is 0 (loss.critic_coeff=0: the critic stays fixed)
+            loss = sum(terms[k] for k in _LOSS_TERMS if k in terms.keys())
+            ln.optim.zero_grad()
+            loss.backward()
+            grad = torch.nn.utils.clip_grad_norm_(ln.optim.param_groups[0]["params"], cfg.optim.max_grad_norm)
+            ln.optim.step()
+            for k in _TERMS:
+                if k in terms.keys():
+                    sums[k] += float(terms[k].detach().mean())
+            sums["grad_norm"] += float(grad)
+            count += 1
+    return {k: v / max(count, 1) for k, v in sums.items()}
 
 
 def train(cfg: TrainConfig) -> dict:

@@ -1,0 +1,95 @@
+"""scripts/advantage_audit.py: the action actor's advantages after an ab reading, grouped by detector kind and
+by how the episode ended (README, "Results", "What PPO's advantages say after a reading")."""
+
+import pytest
+import torch
+from _scripts import load_script
+from tensordict import TensorDict
+
+from laqbl_rl.transforms import BEGINNER, EXPERT
+
+
+def _script():
+    return load_script("advantage_audit")
+
+
+def _rollout():
+    """One env, 12 steps: an episode cut by the rollout's start (steps 0-1), a Beginner episode that reads the
+    ab cell at step 3 and ends through at step 7, an Expert one that reads at step 9 and switches at 11."""
+    t = 12
+    z = lambda dtype=torch.float32: torch.zeros(1, t, dtype=dtype)  # noqa: E731
+    phase = torch.tensor([[0, 1] * 6])
+    done, abq, kind, reward = z(torch.bool), z(torch.long), z(torch.long), z()
+    through, failed, term = z(torch.bool), z(torch.bool), z(torch.bool)
+    done[0, [1, 7, 11]] = True
+    term[0, [1, 7, 11]] = True
+    abq[0, 3:8] = 1  # the reading at step 3 (the counter after the step)
+    abq[0, 9:12] = 1  # the next episode's counter starts at 0 again: its reading at step 9
+    kind[0, :8], kind[0, 8:] = BEGINNER, EXPERT
+    reward[0, 7], reward[0, 11] = 1.4, 1.0
+    through[0, 7] = True
+    adv = torch.tensor([[9.0, 0, 0.5, 0, 0.3, 0, 0.2, 0, 0.7, 0, -0.4, 0]])
+    value = torch.arange(t, dtype=torch.float32).unsqueeze(0) / 10
+    qadv = torch.tensor([[0, 9.0, 0, 0.6, 0, -0.1, 0, 0.25, 0, 0.0, 0, 0.8]])
+    query = torch.tensor([[0, 1, 0, 1, 0, 1, 0, 0, 0, 1, 0, 1]])
+    nxt = TensorDict({"uncertain_query_count": abq, "done": done.unsqueeze(-1), "detector_kind": kind,
+                      "reward": reward.unsqueeze(-1), "completed_uncertain": through, "query_failed": failed,
+                      "terminated": term.unsqueeze(-1)}, batch_size=[1, t])
+    return TensorDict({"phase": phase, "next": nxt, "action_advantage": adv.unsqueeze(-1),
+                       "action_value": value.unsqueeze(-1), "action_valid": torch.ones(1, t, dtype=torch.bool),
+                       "query_advantage": qadv.unsqueeze(-1), "query_valid": torch.ones(1, t, dtype=torch.bool),
+                       "query": query}, batch_size=[1, t])
+
+
+def test_audit_groups_the_moves_after_the_reading_by_kind_and_ending():
+    out = _script().audit(_rollout())
+    assert set(out) == {"beginner/through", "expert/switched"}  # the cut episode is left out
+    b = out["beginner/through"]
+    assert b["n"] == 1 and b["ret"] == pytest.approx(1.4)
+    assert b["first_adv"] == pytest.approx(0.3) and b["value"] == pytest.approx(0.4)  # step 4: first move after 3
+    assert b["sum_adv"] == pytest.approx(0.5) and b["moves"] == 2  # moves 4 and 6
+    assert b["query_adv_q1"] == pytest.approx(-0.1) and b["query_adv_q0"] == pytest.approx(0.25)  # queries 5, 7
+    e = out["expert/switched"]
+    assert e["n"] == 1 and e["ret"] == pytest.approx(1.0)
+    assert e["first_adv"] == pytest.approx(-0.4) and e["sum_adv"] == pytest.approx(-0.4)
+    assert e["query_adv_q1"] == pytest.approx(0.8) and e["query_adv_q0"] is None
+
+
+def test_gradient_check_steps_uphill_on_its_own_surrogate(tmp_path):
+    """scripts/gradient_check.py's gradient is the policy gradient, not the loss's: a small step along it raises
+    mean(A log pi) on the batch it came from, and a step against it lowers it (the sign it once had wrong)."""
+    from laqbl_rl.training import from_dict
+    from laqbl_rl.training.build import build_models, make_env_for
+
+    gc = load_script("gradient_check")
+    cfg = from_dict({"env": {"num_envs": 4}, "collector": {"frames_per_batch": 4 * 64},
+                     "loss": {"lmbda": 1.0}, "logger": {"log_dir": str(tmp_path)}})
+    torch.manual_seed(0)
+    env = make_env_for(cfg, 4, 0, map_seed=0)
+    models = build_models(cfg, env)
+    env.close()
+    td = _script().rollout_advantages(cfg, models, 64, 0)
+    grads = gc.policy_gradient(models, td)
+    params = gc.actor_parameters(models)
+    assert len(grads) == len(params) and any(float(g.abs().sum()) > 0 for g in grads)
+
+    def surrogate() -> float:
+        total = 0.0
+        with torch.no_grad():
+            for key, phase in models.phases.items():
+                rows = td[td.get(f"{key}_valid") & (td.get("phase") == phase)]
+                op = models.policies[key]
+                feats = op.module[0](rows.select(*op.module[0].in_keys).clone())
+                logp = op.get_policy_head().get_dist(feats).log_prob(rows.get(key))
+                total += float((rows.get(f"{key}_advantage").reshape(-1) * logp).mean())
+        return total
+
+    start = [p.detach().clone() for p in params]
+    norm = float(torch.sqrt(sum((g**2).sum() for g in grads)))
+    values = {}
+    for eps in (-1e-3, 0.0, 1e-3):
+        with torch.no_grad():
+            for p, x, g in zip(params, start, grads):
+                p.copy_(x + eps * g / norm)
+        values[eps] = surrogate()
+    assert values[1e-3] > values[0.0] > values[-1e-3]
