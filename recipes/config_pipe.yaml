@@ -56,6 +56,9 @@ loss:
   minibatch_size: 256
   query_normalize_advantage: null  # the query policy's own (null: as the action policy's; beyond the paper)
   query_entropy_coeff: null
+  policy_loss: clip  # clip (the paper's) | kl (adaptive KL penalty, beyond the paper)
+  kl_target: 0.01
+  kl_beta: 1.0
 
 optim:
   name: adam  # adam (the paper's) | sgd (beyond the paper; with momentum)

@@ -38,6 +38,7 @@ import json
 from collections import defaultdict
 
 import torch
+import yaml
 from tensordict.nn import InteractionType, set_interaction_type
 
 from laqbl_rl import keys
@@ -200,7 +201,9 @@ def main(argv=None) -> None:
     for o in a.overrides:
         key, _, value = o.partition("=")
         sect, _, name = key.partition(".")
-        d[sect][name] = type(d[sect][name])(value) if d[sect][name] is not None else value
+        if not value or sect not in d or not name:
+            p.error(f"override {o!r}: write group.key=value, e.g. loss.entropy_coeff=0")
+        d[sect][name] = yaml.safe_load(value)  # a number, true/false, null or a string, as Hydra reads it
     cfg = from_dict(d)
     torch.manual_seed(a.seed)
     env = make_env_for(cfg, cfg.env.num_envs, a.seed, map_seed=cfg.seed)

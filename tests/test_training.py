@@ -733,6 +733,39 @@ def _first_batch(cfg, env, models):
         collector.shutdown()
 
 
+def test_kl_penalty_policy_loss(tmp_path):
+    """loss.policy_loss=kl: both actors get TorchRL's KLPENPPOLoss with kl_target / kl_beta, read the old
+    policy's logits that the collector logged, and an update moves the actors and adapts beta (halved: one
+    small step keeps the KL far below the target); clip (default) is ClipPPOLoss."""
+    import copy
+
+    from torchrl.objectives import ClipPPOLoss, KLPENPPOLoss
+
+    from laqbl_rl.training import trainer as tm
+
+    def setup(**loss):
+        cfg = from_dict({"env": {"num_envs": 4}, "loss": {"epochs": 1, **loss},
+                         "collector": {"frames_per_batch": 256, "total_frames": 256, "async_collection": False},
+                         "logger": {"log_dir": str(tmp_path), "progress_bar": False}})
+        env = tm.make_env_for(cfg, 4, 0, map_seed=0)
+        models = tm.build_models(cfg, env)
+        return cfg, env, models, tm._make_learners(cfg, models)
+
+    assert all(isinstance(ln.loss, ClipPPOLoss) for ln in setup()[3])
+    cfg, env, models, learners = setup(policy_loss="kl", kl_target=0.02, kl_beta=2.0)
+    assert all(isinstance(ln.loss, KLPENPPOLoss) for ln in learners)
+    assert all(float(ln.loss.dtarg) == 0.02 and float(ln.loss.beta) == 2.0 for ln in learners)
+    assert all(f"{ln.key}_logits" in ln.loss.in_keys for ln in learners)
+    batch = _first_batch(cfg, env, models)
+    assert {"action_logits", "query_logits"} <= set(batch.keys())
+    before = copy.deepcopy(models.state_dict())
+    out = tm.ppo_step(batch, learners, cfg)
+    assert set(out) == {"action", "query"}
+    after = models.state_dict()
+    assert any(not torch.equal(before[k], after[k]) for k in after if k.startswith("policies.action.module.1."))
+    assert all(float(ln.loss.beta) < 2.0 for ln in learners)
+
+
 def test_optimizer_settings_reach_the_learners(tmp_path):
     """optim.name picks Adam (default) or SGD (with optim.momentum); optim.query_lr is the query actor's step
     size only: with 0 an update leaves pi^q (trunk, actor and critic heads) exactly as it was while pi^a
@@ -774,6 +807,8 @@ def test_optimizer_settings_reach_the_learners(tmp_path):
     ({"method": "regular_query", "loss": {"query_entropy_coeff": 0.05}}, "has no query policy"),
     ({"optim": {"query_lr": -1e-4}}, "optim.query_lr must be >= 0"),
     ({"optim": {"name": "rmsprop"}}, "optim.name='rmsprop': choose one of"),
+    ({"loss": {"policy_loss": "trpo"}}, "loss.policy_loss='trpo': choose one of"),
+    ({"loss": {"kl_target": 0.0}}, "loss.kl_target must be > 0"),
     ({"optim": {"momentum": 0.9}}, "for optim.name=sgd only"),
     ({"optim": {"name": "sgd", "momentum": 1.0}}, "must be in \\[0, 1\\)"),
     ({"optim": {"lr": -1e-4}}, "optim.lr must be >= 0"),

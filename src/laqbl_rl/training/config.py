@@ -77,8 +77,16 @@ class LossConfig:
     #: PPO setting for both); beyond the paper (README, "Per-actor settings of the query policy")
     query_normalize_advantage: bool | None = None
     query_entropy_coeff: float | None = None
+    #: the policy loss: ``clip`` (the paper's and LTL2Action's clipped surrogate, ``clip_epsilon``) or ``kl``
+    #: (beyond the paper: the PPO paper's adaptive KL penalty, TorchRL's ``KLPENPPOLoss``: the surrogate minus
+    #: beta KL(old || new), beta doubled / halved when the KL is above 1.5 / below 1/1.5 of ``kl_target``;
+    #: README "Results", "Where PPO's steps go"). ``clip_epsilon`` still clips the value loss (``clip_value``)
+    policy_loss: str = "clip"
+    kl_target: float = 0.01
+    kl_beta: float = 1.0  #: the penalty's starting coefficient
 
 
+POLICY_LOSSES = ("clip", "kl")
 OPTIMIZERS = ("adam", "sgd")
 
 
@@ -237,6 +245,11 @@ class TrainConfig:
             value = getattr(self.loss, name)
             if value is not None and value < 0:
                 raise ConfigError(f"loss.{name} must be >= 0 (a weight on the entropy bonus), got {value}")
+        if self.loss.policy_loss not in POLICY_LOSSES:
+            raise ConfigError(f"loss.policy_loss={self.loss.policy_loss!r}: choose one of {POLICY_LOSSES}")
+        if self.loss.kl_target <= 0 or self.loss.kl_beta < 0:
+            raise ConfigError(f"loss.kl_target must be > 0 and loss.kl_beta >= 0, got {self.loss.kl_target} and "
+                              f"{self.loss.kl_beta}")
         if self.optim.name not in OPTIMIZERS:
             raise ConfigError(f"optim.name={self.optim.name!r}: choose one of {OPTIMIZERS}")
         if not 0.0 <= self.optim.momentum < 1.0 or (self.optim.momentum and self.optim.name != "sgd"):

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 from torchrl.collectors import Collector
-from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives import ClipPPOLoss, KLPENPPOLoss
 from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from .. import keys
@@ -104,10 +104,14 @@ def _make_learners(cfg: TrainConfig, models: AgentModels) -> list[_Learner]:
     for key, phase in models.phases.items():
         policy = models.policies[key]
         entropy_coeff, normalize = actor_loss_settings(cfg, key)
-        loss = ClipPPOLoss(policy.get_policy_head(), policy.get_value_head(), clip_epsilon=cfg.loss.clip_epsilon,
-                           entropy_coeff=entropy_coeff, critic_coeff=cfg.loss.critic_coeff,
-                           loss_critic_type="l2", clip_value=cfg.loss.clip_epsilon if cfg.loss.clip_value else None,
-                           normalize_advantage=normalize)
+        common = dict(entropy_coeff=entropy_coeff, critic_coeff=cfg.loss.critic_coeff, loss_critic_type="l2",
+                      clip_value=cfg.loss.clip_epsilon if cfg.loss.clip_value else None, normalize_advantage=normalize)
+        if cfg.loss.policy_loss == "kl":  # the old policy's logits, logged by the collector, give KL(old || new)
+            loss = KLPENPPOLoss(policy.get_policy_head(), policy.get_value_head(), dtarg=cfg.loss.kl_target,
+                                beta=cfg.loss.kl_beta, **common)
+        else:
+            loss = ClipPPOLoss(policy.get_policy_head(), policy.get_value_head(), clip_epsilon=cfg.loss.clip_epsilon,
+                               **common)
         loss.set_keys(action=key, sample_log_prob=f"{key}_log_prob", value=f"{key}_value",
                       advantage=f"{key}_advantage", value_target=f"{key}_value_target")
         loss.value_estimator = AdvantageRequired(key)  # never ClipPPOLoss's own GAE
