@@ -93,3 +93,9 @@ def test_gradient_check_steps_uphill_on_its_own_surrogate(tmp_path):
                 p.copy_(x + eps * g / norm)
         values[eps] = surrogate()
     assert values[1e-3] > values[0.0] > values[-1e-3]
+
+
+def test_the_interference_probes_are_the_first_moves_after_each_reading():
+    """--interference probes the first move after each episode's first ab reading, per detector kind."""
+    probes = _script().first_moves_after_reading(_rollout())
+    assert dict(probes) == {"beginner": [(0, 4)], "expert": [(0, 10)]}
