@@ -51,6 +51,7 @@ loss:
   policy_loss: clip  # clip (the paper's) | kl (adaptive KL penalty, beyond the paper)
   kl_target: 0.01
   kl_beta: 1.0
+  uncertainty_weight: 0.0  # weight decisions by 1 + c H(belief) (beyond the paper; 0: unweighted)
 
 optim:
   name: adam  # adam (the paper's) | sgd (beyond the paper; with momentum)

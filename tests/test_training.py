@@ -766,6 +766,32 @@ def test_kl_penalty_policy_loss(tmp_path):
     assert all(float(ln.loss.beta) < 2.0 for ln in learners)
 
 
+def test_uncertainty_weight_weights_each_decision_by_its_belief_entropy(tmp_path):
+    """loss.uncertainty_weight=c: decision weights 1 + c H(b) normalised to mean 1 (a single formula weighs 1,
+    a 0.5/0.5 belief 1 + c ln 2), the losses give per-decision terms and an update runs; c = 0: unweighted."""
+    import math
+
+    from tensordict import TensorDict
+
+    from laqbl_rl.training import trainer as tm
+
+    b = torch.tensor([[1.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.95, 0.05, 0.0]])
+    mb = TensorDict({"belief_weights": b}, batch_size=[3])
+    assert tm.decision_weights(mb, 0.0) is None
+    h = [0.0, math.log(2), -(0.95 * math.log(0.95) + 0.05 * math.log(0.05))]
+    raw = torch.tensor([1 + 2.0 * x for x in h])
+    assert torch.allclose(tm.decision_weights(mb, 2.0), raw / raw.mean())
+    cfg = from_dict({"env": {"num_envs": 4}, "loss": {"uncertainty_weight": 5.0, "epochs": 1},
+                     "collector": {"frames_per_batch": 256, "total_frames": 256, "async_collection": False},
+                     "logger": {"log_dir": str(tmp_path), "progress_bar": False}})
+    env = tm.make_env_for(cfg, 4, 0, map_seed=0)
+    models = tm.build_models(cfg, env)
+    learners = tm._make_learners(cfg, models)
+    assert all(ln.loss.reduction == "none" for ln in learners)
+    out = tm.ppo_step(_first_batch(cfg, env, models), learners, cfg)
+    assert all(math.isfinite(out[k]["loss_objective"]) and math.isfinite(out[k]["loss_critic"]) for k in out)
+
+
 def test_optimizer_settings_reach_the_learners(tmp_path):
     """optim.name picks Adam (default) or SGD (with optim.momentum); optim.query_lr is the query actor's step
     size only: with 0 an update leaves pi^q (trunk, actor and critic heads) exactly as it was while pi^a
@@ -809,6 +835,7 @@ def test_optimizer_settings_reach_the_learners(tmp_path):
     ({"optim": {"name": "rmsprop"}}, "optim.name='rmsprop': choose one of"),
     ({"loss": {"policy_loss": "trpo"}}, "loss.policy_loss='trpo': choose one of"),
     ({"loss": {"kl_target": 0.0}}, "loss.kl_target must be > 0"),
+    ({"loss": {"uncertainty_weight": -1.0}}, "loss.uncertainty_weight must be >= 0"),
     ({"optim": {"momentum": 0.9}}, "for optim.name=sgd only"),
     ({"optim": {"name": "sgd", "momentum": 1.0}}, "must be in \\[0, 1\\)"),
     ({"optim": {"lr": -1e-4}}, "optim.lr must be >= 0"),

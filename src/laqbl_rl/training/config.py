@@ -84,6 +84,10 @@ class LossConfig:
     policy_loss: str = "clip"
     kl_target: float = 0.01
     kl_beta: float = 1.0  #: the penalty's starting coefficient
+    #: weight each decision's loss terms by 1 + c H(b) (H: the entropy of the belief weights, in nats; 0 for a
+    #: single formula, ln 2 = 0.69 for 0.5/0.5), normalised to mean 1 per minibatch; beyond the paper (README
+    #: "Results", "Where PPO's steps go": the decisions under an uncertain belief are few). 0: unweighted
+    uncertainty_weight: float = 0.0
 
 
 POLICY_LOSSES = ("clip", "kl")
@@ -250,6 +254,9 @@ class TrainConfig:
         if self.loss.kl_target <= 0 or self.loss.kl_beta < 0:
             raise ConfigError(f"loss.kl_target must be > 0 and loss.kl_beta >= 0, got {self.loss.kl_target} and "
                               f"{self.loss.kl_beta}")
+        if self.loss.uncertainty_weight < 0:
+            raise ConfigError(f"loss.uncertainty_weight must be >= 0 (0: unweighted), got "
+                              f"{self.loss.uncertainty_weight}")
         if self.optim.name not in OPTIMIZERS:
             raise ConfigError(f"optim.name={self.optim.name!r}: choose one of {OPTIMIZERS}")
         if not 0.0 <= self.optim.momentum < 1.0 or (self.optim.momentum and self.optim.name != "sgd"):

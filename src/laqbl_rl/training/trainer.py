@@ -33,7 +33,8 @@ from .checkpoint import load_models, rng_state, save_checkpoint, set_rng_state
 from .config import TrainConfig, to_dict
 from .run_dir import open_run
 
-__all__ = ["AgentModels", "build_models", "make_env_for", "ppo_step", "set_bonus_clock", "train", "update_actor"]
+__all__ = ["AgentModels", "build_models", "decision_weights", "make_env_for", "ppo_step", "set_bonus_clock", "train",
+           "update_actor"]
 
 
 def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int, frames_done: int = 0):
@@ -105,7 +106,9 @@ def _make_learners(cfg: TrainConfig, models: AgentModels) -> list[_Learner]:
         policy = models.policies[key]
         entropy_coeff, normalize = actor_loss_settings(cfg, key)
         common = dict(entropy_coeff=entropy_coeff, critic_coeff=cfg.loss.critic_coeff, loss_critic_type="l2",
-                      clip_value=cfg.loss.clip_epsilon if cfg.loss.clip_value else None, normalize_advantage=normalize)
+                      clip_value=cfg.loss.clip_epsilon if cfg.loss.clip_value else None, normalize_advantage=normalize,
+                      # per-decision terms when update_actor weights them (loss.uncertainty_weight)
+                      reduction="none" if cfg.loss.uncertainty_weight > 0 else "mean")
         if cfg.loss.policy_loss == "kl":  # the old policy's logits, logged by the collector, give KL(old || new)
             loss = KLPENPPOLoss(policy.get_policy_head(), policy.get_value_head(), dtarg=cfg.loss.kl_target,
                                 beta=cfg.loss.kl_beta, **common)
@@ -187,6 +190,23 @@ def ppo_step(batch, learners: list[_Learner], cfg: TrainConfig) -> dict[str, dic
     return out
 
 
+def decision_weights(mb, c: float) -> torch.Tensor | None:
+    """``loss.uncertainty_weight``: per decision ``1 + c H(b)``, H the entropy (nats) of the belief weights
+    ``belief_weights`` [N, K] (empty slots are 0 and add nothing), normalised to mean 1 over the minibatch;
+    ``None`` for ``c == 0`` (unweighted)."""
+    if c <= 0:
+        return None
+    b = mb.get(keys.BELIEF_WEIGHTS).float()
+    w = 1.0 + c * (-torch.special.xlogy(b, b).sum(-1)).clamp(min=0.0)
+    return (w / w.mean()).reshape(-1).detach()
+
+
+def _weighted_mean(term: torch.Tensor, weights: torch.Tensor | None) -> torch.Tensor:
+    if weights is None or term.numel() == 1:
+        return term.mean()
+    return (term.reshape(-1) * weights).mean()
+
+
 def update_actor(ln: _Learner, data, cfg: TrainConfig) -> dict[str, float]:
     """PPO on one actor's decisions ``data`` [N] (with ``<key>_advantage`` / ``_value`` / ``_value_target``):
     ``loss.epochs`` passes of shuffled minibatches: trunk -> PPO loss on the heads -> backward -> clip ->
@@ -196,8 +216,9 @@ def update_actor(ln: _Learner, data, cfg: TrainConfig) -> dict[str, float]:
         for idx in torch.randperm(data.shape[0]).split(cfg.loss.minibatch_size):
             mb = ln.trunk(data[idx])  # <key>_features, once for both heads
             terms = ln.loss(mb)
+            weights = decision_weights(mb, cfg.loss.uncertainty_weight)
             # ClipPPOLoss leaves out a term whose coefficient is 0 (loss.critic_coeff=0: the critic stays fixed)
-            loss = sum(terms[k] for k in _LOSS_TERMS if k in terms.keys())
+            loss = sum(_weighted_mean(terms[k], weights) for k in _LOSS_TERMS if k in terms.keys())
             ln.optim.zero_grad()
             loss.backward()
             grad = torch.nn.utils.clip_grad_norm_(ln.optim.param_groups[0]["params"], cfg.optim.max_grad_norm)
