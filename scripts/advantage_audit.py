@@ -52,12 +52,11 @@ from laqbl_rl.transforms import BEGINNER, EXPERT
 KINDS = {EXPERT: "expert", BEGINNER: "beginner"}
 
 
-def rollout_advantages(cfg, models, steps: int, seed: int):
-    """Roll out ``steps`` steps and return the rollout [B, T] with ``<key>_advantage`` of every actor."""
-    env = make_env_for(cfg, cfg.env.num_envs, seed, map_seed=cfg.seed)
+def rollout_advantages(cfg, models, env, steps: int):
+    """Roll out ``steps`` steps of ``env`` (the config's env stack) and return the rollout [B, T] with
+    ``<key>_advantage`` / ``_value`` / ``_value_target`` / ``_valid`` of every actor."""
     with torch.no_grad(), set_interaction_type(InteractionType.RANDOM):
         td = env.rollout(steps, models.policy, break_when_any_done=False, auto_reset=True)
-    env.close()
     learners = _make_learners(cfg, models)
     chunk = cfg.collector.frames_per_batch // cfg.env.num_envs
     parts = []
@@ -75,8 +74,6 @@ def audit(td) -> dict:
     b, t = td.shape
     phase = td.get(keys.PHASE)
     nxt = td.get("next")
-    abq = nxt.get(keys.UNCERTAIN_QUERY_COUNT).reshape(b, t)
-    done = nxt.get(keys.DONE).reshape(b, t)
     kind = nxt.get(keys.DETECTOR_KIND).reshape(b, t)
     reward = nxt.get(keys.REWARD).reshape(b, t)
     through = nxt.get(keys.COMPLETED_UNCERTAIN).reshape(b, t)
@@ -89,28 +86,22 @@ def audit(td) -> dict:
     qvalid = td.get(f"{keys.QUERY}_valid").reshape(b, t)
     query = td.get(keys.QUERY).reshape(b, t)
     groups: dict = defaultdict(lambda: defaultdict(list))
-    for i in range(b):
-        start, read = 0, None  # episode start; step of the first ab reading
-        for s in range(t):
-            if read is None and abq[i, s] > (abq[i, s - 1] if s > start else 0):
-                read = s
-            if not done[i, s]:
-                continue
-            if read is not None and start > 0:  # episodes cut by the rollout's start are left out
-                outcome = "through" if through[i, s] else ("switched" if term[i, s] and not failed[i, s] else "other")
-                g = groups[(KINDS.get(int(kind[i, s]), str(int(kind[i, s]))), outcome)]
-                moves = [u for u in range(read + 1, s + 1) if phase[i, u] == MOVE_PHASE and valid[i, u]]
-                qs = [u for u in range(read + 1, s + 1) if phase[i, u] == QUERY_PHASE and qvalid[i, u]]
-                g["n"].append(1.0)
-                g["moves"].append(float(len(moves)))
-                g["ret"].append(float(reward[i, read + 1:s + 1].sum()))
-                if moves:
-                    g["first_adv"].append(float(adv[i, moves[0]]))
-                    g["value"].append(float(val[i, moves[0]]))
-                    g["sum_adv"].append(float(adv[i, moves].sum()))
-                g["query_adv_q1"] += [float(qadv[i, u]) for u in qs if query[i, u] == 1]
-                g["query_adv_q0"] += [float(qadv[i, u]) for u in qs if query[i, u] == 0]
-            start, read = s + 1, None
+    for i, start, read, s in episodes_with_reading(td):
+        if s is None or start == 0:  # unfinished, or cut by the rollout's start: left out
+            continue
+        outcome = "through" if through[i, s] else ("switched" if term[i, s] and not failed[i, s] else "other")
+        g = groups[(KINDS.get(int(kind[i, s]), str(int(kind[i, s]))), outcome)]
+        moves = [u for u in range(read + 1, s + 1) if phase[i, u] == MOVE_PHASE and valid[i, u]]
+        qs = [u for u in range(read + 1, s + 1) if phase[i, u] == QUERY_PHASE and qvalid[i, u]]
+        g["n"].append(1.0)
+        g["moves"].append(float(len(moves)))
+        g["ret"].append(float(reward[i, read + 1:s + 1].sum()))
+        if moves:
+            g["first_adv"].append(float(adv[i, moves[0]]))
+            g["value"].append(float(val[i, moves[0]]))
+            g["sum_adv"].append(float(adv[i, moves].sum()))
+        g["query_adv_q1"] += [float(qadv[i, u]) for u in qs if query[i, u] == 1]
+        g["query_adv_q0"] += [float(qadv[i, u]) for u in qs if query[i, u] == 0]
     out = {}
     for (k, o), g in sorted(groups.items()):
         out[f"{k}/{o}"] = {name: (len(v) if name == "n" else (sum(v) / len(v) if v else None))
@@ -118,24 +109,36 @@ def audit(td) -> dict:
     return out
 
 
-def first_moves_after_reading(td) -> dict[str, list[tuple[int, int]]]:
-    """Per detector kind, the ``(env, step)`` of the first move after each episode's first ab reading."""
+def episodes_with_reading(td):
+    """``(env, start, reading, end)`` of every episode in the rollout [B, T] with an ab reading: its first
+    step, the step of its first reading (``uncertain_query_count`` rises) and its last step (``None``: it
+    runs past the rollout's end). An episode that began before the rollout has ``start`` 0."""
     b, t = td.shape
-    phase, nxt = td.get(keys.PHASE), td.get("next")
+    nxt = td.get("next")
     abq = nxt.get(keys.UNCERTAIN_QUERY_COUNT).reshape(b, t)
     done = nxt.get(keys.DONE).reshape(b, t)
-    kind = nxt.get(keys.DETECTOR_KIND).reshape(b, t)
-    out: dict = defaultdict(list)
     for i in range(b):
         start, read = 0, None
         for s in range(t):
             if read is None and abq[i, s] > (abq[i, s - 1] if s > start else 0):
                 read = s
-            elif read is not None and read >= 0 and phase[i, s] == MOVE_PHASE:
-                out[KINDS.get(int(kind[i, s]), "other")].append((i, s))
-                read = -1  # recorded
-            if done[i, s]:
+            if done[i, s] or s == t - 1:
+                if read is not None:
+                    yield i, start, read, (s if done[i, s] else None)
                 start, read = s + 1, None
+
+
+def first_moves_after_reading(td) -> dict[str, list[tuple[int, int]]]:
+    """Per detector kind, the ``(env, step)`` of the first move after each episode's first ab reading."""
+    b, t = td.shape
+    phase = td.get(keys.PHASE)
+    kind = td.get("next").get(keys.DETECTOR_KIND).reshape(b, t)
+    out: dict = defaultdict(list)
+    for i, _start, read, end in episodes_with_reading(td):
+        last = t - 1 if end is None else end
+        move = next((u for u in range(read + 1, last + 1) if phase[i, u] == MOVE_PHASE), None)
+        if move is not None:
+            out[KINDS.get(int(kind[i, move]), "other")].append((i, move))
     return out
 
 
@@ -208,9 +211,9 @@ def main(argv=None) -> None:
     torch.manual_seed(a.seed)
     env = make_env_for(cfg, cfg.env.num_envs, a.seed, map_seed=cfg.seed)
     models = build_models(cfg, env)
-    env.close()
     load_models(models, state, a.checkpoint)
-    td = rollout_advantages(cfg, models, a.steps, a.seed)
+    td = rollout_advantages(cfg, models, env, a.steps)
+    env.close()
     out = {"checkpoint": a.checkpoint, "frames": state.get("frames"), "steps": a.steps,
            "num_envs": cfg.env.num_envs, **audit(td)}
     if a.interference:

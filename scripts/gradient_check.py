@@ -100,9 +100,9 @@ def main(argv=None) -> None:
     torch.manual_seed(a.seed)
     env = make_env_for(cfg, a.num_envs, a.seed, map_seed=cfg.seed)
     models = build_models(cfg, env)
-    env.close()
     load_models(models, state, a.checkpoint)
-    td = _audit.rollout_advantages(cfg, models, a.steps, a.seed)
+    td = _audit.rollout_advantages(cfg, models, env, a.steps)
+    env.close()
     grads = policy_gradient(models, td, a.actors)
     norm = float(torch.sqrt(sum((g**2).sum() for g in grads)))
     start = [p.detach().clone() for p in actor_parameters(models)]

@@ -264,7 +264,8 @@ class TrainConfig:
         for name in ("lr", "query_lr"):
             value = getattr(self.optim, name)
             if value is not None and value < 0:
-                raise ConfigError(f"optim.{name} must be >= 0 (Adam's step size; 0 holds the actor fixed), got {value}")
+                raise ConfigError(f"optim.{name} must be >= 0 (the optimizer's step size; 0 holds the actor fixed), "
+                                  f"got {value}")
         from ..methods import method_spec
 
         if (self.loss.query_normalize_advantage is not None or self.loss.query_entropy_coeff is not None) and \
