@@ -39,8 +39,6 @@ import time
 from pathlib import Path
 
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 from tensordict import TensorDict
 from tensordict.nn import InteractionType, set_interaction_type
 
@@ -49,7 +47,7 @@ from laqbl_rl.methods import MOVE_PHASE
 from laqbl_rl.metrics import EpisodeMetrics
 from laqbl_rl.policies import ScriptedPolicy
 from laqbl_rl.policies.scripted import SCRIPTED_POLICIES
-from laqbl_rl.training import from_dict
+from laqbl_rl.training import compose_recipe, from_dict
 from laqbl_rl.training.advantage import decision_point_gae
 from laqbl_rl.training.build import build_models, make_env_for
 from laqbl_rl.training.checkpoint import load_checkpoint, load_models, save_checkpoint
@@ -60,10 +58,7 @@ RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 
 def compose_config(overrides: list[str]):
     """The training config of ``recipes/config_grid.yaml`` with Hydra ``overrides``, as ``train_grid.py`` has it."""
-    with initialize_config_dir(config_dir=str(RECIPES), version_base="1.3", job_name="clone"):
-        d = OmegaConf.to_container(compose(config_name="config_grid", overrides=overrides), resolve=True)
-    d.pop("hydra", None)
-    return from_dict(d)
+    return from_dict(compose_recipe(RECIPES, "config_grid", overrides, job_name="clone"))
 
 
 class Learner:

@@ -985,3 +985,22 @@ def test_zero_critic_coefficient_trains_the_actor_and_leaves_the_critic_head(tmp
         assert critic and actor
         assert all(torch.equal(before[k], after[k]) for k in critic)
         assert any(not torch.equal(before[k], after[k]) for k in actor)
+
+
+def test_compose_recipe_gives_the_recipe_dict_with_overrides():
+    """compose_recipe: the dict train_grid.py gets from Hydra (experiment file and overrides applied, no
+    hydra key), valid for from_dict; a key the recipe lacks is Hydra's error, not a silent new key."""
+    from hydra.errors import ConfigCompositionException
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError
+
+    from laqbl_rl.training import compose_recipe
+
+    recipes = Path(__file__).resolve().parents[1] / "recipes"
+    d = compose_recipe(recipes, "config_grid", ["+experiment=table1", "seed=3", "loss.lmbda=0.9"])
+    assert "hydra" not in d and d["seed"] == 3 and d["loss"]["lmbda"] == 0.9
+    assert d["env"]["query_failure_prob"] == 0.1 and d["logger"]["exp_name"] == "table1_ours_seed3"
+    assert from_dict(d).loss.normalize_advantage is True
+    pipe = compose_recipe(recipes, "config_pipe", ["env.render=cache"])
+    assert pipe["env"]["name"] == "pipe" and pipe["env"]["render"] == "cache"
+    with pytest.raises((ConfigCompositionException, ConfigAttributeError, ConfigKeyError)):
+        compose_recipe(recipes, "config_grid", ["loss.no_such_key=1"])

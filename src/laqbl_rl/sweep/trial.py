@@ -48,37 +48,33 @@ def compose_train_configs(cfg: SweepConfig, recipes_dir: str | Path, log_dir: st
     would) and the sweep's ``overrides``, then the sweep's fixed settings: one process and one torch thread
     (``collector.async_collection=false threads=1``), no per-run progress bar, ``resume=true`` (a run with a
     checkpoint continues from it; one without starts), the run folder ``<log_dir>/<name>``."""
-    from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
-    from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
-    from ..training import ConfigError, from_dict
+    from ..training import ConfigError, compose_recipe, from_dict
 
     clash = sorted({_override_key(o) for o in cfg.overrides} & set(ENFORCED_KEYS))
     if clash:
         raise SweepConfigError(f"sweep config: overrides may not set {clash}: the sweep sets them (use the sweep "
                          "config's own keys: settings, methods, seeds, total_frames, log_dir)")
     out = {}
-    with initialize_config_dir(config_dir=str(Path(recipes_dir).resolve()), version_base="1.3", job_name="sweep"):
-        for setting, method, seed in cfg.trials:
-            name = res.trial_name(setting, method, seed)
-            overrides = [f"+experiment={setting}", f"method={method}", f"seed={seed}",
-                         f"collector.total_frames={cfg.total_frames[setting]}", *cfg.overrides]
-            try:
-                d = OmegaConf.to_container(compose(config_name=cfg.train_config, overrides=overrides), resolve=True)
-            except (HydraException, OmegaConfBaseException) as e:
-                raise SweepConfigError(f"sweep: composing the training config of {name} with {overrides} failed: "
-                                 f"{e}") from None
-            d.pop("hydra", None)
-            d["threads"], d["resume"] = 1, True
-            d["collector"]["async_collection"] = False
-            d["logger"].update(log_dir=str(log_dir), exp_name=name, progress_bar=False, overwrite=False)
-            try:
-                from_dict(d)
-            except ConfigError as e:
-                raise SweepConfigError(f"sweep: the training config of {name} is not valid: {e}") from None
-            out[name] = d
+    for setting, method, seed in cfg.trials:
+        name = res.trial_name(setting, method, seed)
+        overrides = [f"+experiment={setting}", f"method={method}", f"seed={seed}",
+                     f"collector.total_frames={cfg.total_frames[setting]}", *cfg.overrides]
+        try:
+            d = compose_recipe(recipes_dir, cfg.train_config, overrides, job_name="sweep")
+        except (HydraException, OmegaConfBaseException) as e:
+            raise SweepConfigError(f"sweep: composing the training config of {name} with {overrides} failed: "
+                             f"{e}") from None
+        d["threads"], d["resume"] = 1, True
+        d["collector"]["async_collection"] = False
+        d["logger"].update(log_dir=str(log_dir), exp_name=name, progress_bar=False, overwrite=False)
+        try:
+            from_dict(d)
+        except ConfigError as e:
+            raise SweepConfigError(f"sweep: the training config of {name} is not valid: {e}") from None
+        out[name] = d
     return out
 
 

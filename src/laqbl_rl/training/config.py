@@ -24,6 +24,7 @@ __all__ = [
     "LossConfig",
     "OptimConfig",
     "TrainConfig",
+    "compose_recipe",
     "from_dict",
     "to_dict",
 ]
@@ -350,3 +351,18 @@ def from_dict(data: dict[str, Any]) -> TrainConfig:
 
 def to_dict(cfg: TrainConfig) -> dict[str, Any]:
     return asdict(cfg)
+
+
+def compose_recipe(recipes_dir: str | Path, config_name: str, overrides: list[str],
+                   job_name: str = "laqbl_rl") -> dict[str, Any]:
+    """The training config of ``<recipes_dir>/<config_name>.yaml`` composed by Hydra with ``overrides`` (as
+    ``recipes/train_grid.py`` gets it from the command line), resolved to a plain dict without Hydra's own
+    ``hydra`` key: what :func:`from_dict` takes. Hydra's and OmegaConf's errors (an unknown key, a bad
+    override) propagate unchanged, for the caller to report."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(config_dir=str(Path(recipes_dir).resolve()), version_base="1.3", job_name=job_name):
+        data = OmegaConf.to_container(compose(config_name=config_name, overrides=list(overrides)), resolve=True)
+    data.pop("hydra", None)
+    return data
