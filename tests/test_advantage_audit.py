@@ -99,3 +99,39 @@ def test_the_interference_probes_are_the_first_moves_after_each_reading():
     """--interference probes the first move after each episode's first ab reading, per detector kind."""
     probes = _script().first_moves_after_reading(_rollout())
     assert dict(probes) == {"beginner": [(0, 4)], "expert": [(0, 10)]}
+
+
+def _untrained_rollout(tmp_path, lr: float):
+    """An untrained `ours` on the Fig. 5 task (one map), its checkpoint state and a rollout with advantages."""
+    from laqbl_rl.training import from_dict
+    from laqbl_rl.training.build import build_models, make_env_for
+    from laqbl_rl.training.config import to_dict
+
+    cfg = from_dict({"env": {"num_envs": 8, "task_sampler": "fig5", "query_failure_prob": 0.0},
+                     "collector": {"frames_per_batch": 8 * 64}, "optim": {"lr": lr},
+                     "logger": {"log_dir": str(tmp_path)}})
+    torch.manual_seed(0)
+    env = make_env_for(cfg, 8, 0, map_seed=0)
+    models = build_models(cfg, env)
+    td = _script().rollout_advantages(cfg, models, env, 256)
+    env.close()
+    return cfg, {"models": models.state_dict(), "config": to_dict(cfg)}, td
+
+
+@pytest.mark.parametrize("lr", [0.0, 1e-2])
+def test_interference_measures_one_update_from_fresh_copies(tmp_path, lr):
+    """--interference: one update per group (Expert / Beginner / both episodes' decisions) from a fresh copy
+    of the checkpoint; at lr 0 no update moves log pi of the probed moves, at lr 1e-2 updates do; the
+    checkpoint state it starts from is left as it was."""
+    cfg, state, td = _untrained_rollout(tmp_path, lr)
+    before = {k: v.clone() for k, v in state["models"].items()}
+    out = _script().interference(cfg, state, str(tmp_path / "none.pt"), td, repeats=1, sample=64, seed=3)
+    assert set(out) == {"expert", "beginner", "both", "probes", "probe_p_mode"}
+    assert out["probes"] and all(n > 0 for n in out["probes"].values())  # first moves after readings exist
+    assert all(0 < out[g]["decisions"] <= 64 for g in ("expert", "beginner", "both"))
+    deltas = [out[g][f"dlogp_{k}"] for g in ("expert", "beginner", "both") for k in out["probes"]]
+    if lr == 0.0:
+        assert all(abs(d) < 1e-6 for d in deltas)
+    else:
+        assert any(abs(d) > 1e-4 for d in deltas)
+    assert all(torch.equal(before[k], v) for k, v in state["models"].items())
