@@ -90,6 +90,7 @@ def test_fig6_draws_both_panels_and_writes_its_table(study, tmp_path):
     md = (tmp_path / "f" / "fig6.md").read_text()
     assert md.startswith("![Fig. 6](fig6.png)") and "smoothed over 2" in caption
     assert "| table1 | 2-4 | ltl2action |" in md and "| fig3b |" not in md  # the figure's setting only
+    assert "issue 8 target" not in md  # the grid's targets are not the pipe's
     with pytest.raises(ValueError, match="no run of setting 'fig3a' evaluated at depth '2-4'.*settings there"):
         fig6(load_results(study), tmp_path / "g", setting="fig3a")
 

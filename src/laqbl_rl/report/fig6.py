@@ -45,7 +45,8 @@ def fig6(results: Results, out_dir: str | Path, setting: str = "table1", depth: 
 
     if smooth < 1:
         raise ValueError(f"smooth must be >= 1 (a window of logged updates), got {smooth}")
-    rows = [r for r in reactivity_table(results, settings=(setting,)) if r["depth"] == depth]
+    table = reactivity_table(results, settings=(setting,), targets={})  # issue #8's targets are the grid's
+    rows = [r for r in table if r["depth"] == depth]
     if not rows:
         raise ValueError(f"no run of setting {setting!r} evaluated at depth {depth!r} in {results.root}; "
                          f"settings there: {results.settings()}")
@@ -104,6 +105,5 @@ def fig6(results: Results, out_dir: str | Path, setting: str = "table1", depth: 
     path = out_dir / "fig6.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    table = reactivity_markdown([r for r in reactivity_table(results, settings=(setting,))])
-    (out_dir / "fig6.md").write_text(f"![Fig. 6](fig6.png)\n\n{caption}\n\n{table}")
+    (out_dir / "fig6.md").write_text(f"![Fig. 6](fig6.png)\n\n{caption}\n\n{reactivity_markdown(table)}")
     return path, caption

@@ -65,10 +65,13 @@ def _seed_values(rows: list[dict], metric: str) -> list[float | None]:
 
 
 def reactivity_table(results: Results, settings: tuple[str, ...] = ("fig3b", "table1"),
-                     methods: tuple[str, ...] | None = None) -> list[dict]:
+                     methods: tuple[str, ...] | None = None,
+                     targets: dict[tuple[str, str, str], str] | None = None) -> list[dict]:
     """One row per (setting, depth, method) that has runs, settings in the given order, depths
     :data:`~laqbl_rl.report.results.DEPTHS`, methods in the paper's order (``methods``: a subset); keys in the
-    module docstring."""
+    module docstring. ``targets``: each row's ``target`` by (setting, depth, method); default
+    :data:`ISSUE8_TARGETS` (the grid's; pass ``{}`` for another env's study)."""
+    targets = ISSUE8_TARGETS if targets is None else targets
     wanted = METHODS if methods is None else tuple(m for m in METHODS if m in methods)
     out = []
     for setting in settings:
@@ -96,7 +99,7 @@ def reactivity_table(results: Results, settings: tuple[str, ...] = ("fig3b", "ta
                     ours = [v for v in _seed_values(evals[REFERENCE], "rct") if v is not None]
                     p = welch_p([v for v in row["rct_seeds"] if v is not None], ours)
                     row["p_rct"], row["mark_rct"] = p, mark(p)
-                row["target"] = ISSUE8_TARGETS.get((setting, depth, method), "")
+                row["target"] = targets.get((setting, depth, method), "")
                 out.append(row)
     return out
 
@@ -109,11 +112,12 @@ def _ms(row: dict, metric: str, digits: int) -> str:
 
 
 def reactivity_markdown(rows: list[dict]) -> str:
-    """The rows as a markdown table with its legend."""
+    """The rows as a markdown table with its legend; the target column only when a row has a target."""
+    with_targets = any(r["target"] for r in rows)
     head = ("| setting | depth | method | seeds | frames | wall per run | RT | RT Expert / Beginner | RCT % "
             "| RCT % per seed "
-            "| Expert: through % | Beginner: round % | reactivity | Expert wrong-branch ends % | success % "
-            "| issue 8 target |")
+            "| Expert: through % | Beginner: round % | reactivity | Expert wrong-branch ends % | success % |"
+            + (" issue 8 target |" if with_targets else ""))
     lines = [head, "|" + " --- |" * (head.count("|") - 1)]
     for r in rows:
         frames = (f"{r['frames_min']:,}" if r["frames_min"] == r["frames_max"]
@@ -124,7 +128,7 @@ def reactivity_markdown(rows: list[dict]) -> str:
         split = f"{_ms(r, 'expert_rt', 2)} / {_ms(r, 'beginner_rt', 2)}"
         cells = [r["setting"], r["depth"], r["method"], str(r["seeds"]), frames, wall, _ms(r, "rt", 2), split, rct,
                  per_seed, _ms(r, "expert_correct", 1), _ms(r, "beginner_correct", 1), _ms(r, "reactivity", 2),
-                 _ms(r, "expert_wrong", 1), _ms(r, "success", 1), r["target"] or "—"]
+                 _ms(r, "expert_wrong", 1), _ms(r, "success", 1)] + ([r["target"] or "—"] if with_targets else [])
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
