@@ -1,7 +1,7 @@
 """What PPO's advantages say at the decision that matters: the moves after an ab reading.
 
 A diagnostic for issue #8 (beyond the paper). PPO started at the cloned reactive policy drifts away from it
-(README "Results"). If the recipe's own advantage estimates favour *following* a branch after a Beginner
+(docs/reactivity_log.md). If the recipe's own advantage estimates favour *following* a branch after a Beginner
 reading, the drift is what the estimator asks for (a bias); if they favour switching, the drift comes from
 elsewhere (the step, interference between the two readings' updates).
 

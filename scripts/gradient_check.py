@@ -1,7 +1,7 @@
 """Is the trainer's policy-gradient estimate an ascent direction of its own objective, at a checkpoint?
 
 A diagnostic for issue #8 (beyond the paper). PPO started at the cloned reactive policy lowers both the return
-and the discounted return it optimises (README "Results"). Either the update's *estimate* of the gradient
+and the discounted return it optimises (docs/reactivity_log.md). Either the update's *estimate* of the gradient
 points the wrong way (a bias in the advantages or the credit assignment between the two actors), or the
 estimate is right and what PPO does with it (steps, epochs, Adam, the shared trunks) is what erodes.
 

@@ -1,5 +1,5 @@
 """scripts/advantage_audit.py: the action actor's advantages after an ab reading, grouped by detector kind and
-by how the episode ended (README, "Results", "What PPO's advantages say after a reading")."""
+by how the episode ended (docs/reactivity_log.md, "Where PPO's steps go, from the clone")."""
 
 import pytest
 import torch

@@ -1,4 +1,4 @@
-"""scripts/clone_scripted.py: DAgger cloning of a scripted policy into the run's models (README, "Results",
+"""scripts/clone_scripted.py: DAgger cloning of a scripted policy into the run's models (docs/reactivity_log.md,
 "Can the models represent the reactive policy?")."""
 
 import json

@@ -16,13 +16,11 @@ panel    what
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
 
-from ..methods import METHODS
-from .figures import _COLORS, _stack
+from .figures import _COLORS, curve_panel, save_figure
 from .reactivity import reactivity_markdown, reactivity_table
 from .results import Results
 
@@ -41,7 +39,6 @@ def fig6(results: Results, out_dir: str | Path, setting: str = "table1", depth: 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import EngFormatter
 
     if smooth < 1:
         raise ValueError(f"smooth must be >= 1 (a window of logged updates), got {smooth}")
@@ -53,27 +50,8 @@ def fig6(results: Results, out_dir: str | Path, setting: str = "table1", depth: 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fig, (ax_c, ax_d) = plt.subplots(1, 2, figsize=(12, 4.4))
-    notes = []
-    for method in METHODS:
-        got = _stack(results.curves, setting, method, "return_mean", smooth)
-        if got is None:
-            continue
-        frames, values, seeds, note = got
-        notes += [note] if note else []
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            mean = np.nanmean(values, axis=0)
-            std = np.nanstd(values, axis=0, ddof=1) if len(seeds) > 1 else None
-        ax_c.plot(frames, mean, color=_COLORS[method], label=f"{method} ({len(seeds)} seeds)")
-        if std is not None:
-            ax_c.fill_between(frames, mean - std, mean + std, color=_COLORS[method], alpha=0.2, linewidth=0)
-    ax_c.set_title(f"(c) return during training ({setting})")
-    ax_c.set_xlabel("frames")
-    ax_c.xaxis.set_major_formatter(EngFormatter())
-    ax_c.set_ylabel("return")
-    ax_c.grid(alpha=0.3)
-    if ax_c.lines:
-        ax_c.legend(fontsize=8)
+    notes = curve_panel(ax_c, results.curves, setting, "return_mean", smooth,
+                        f"(c) return during training ({setting})", "return")
 
     width = 0.8 / len(rows)
     for i, row in enumerate(rows):
@@ -100,10 +78,4 @@ def fig6(results: Results, out_dir: str | Path, setting: str = "table1", depth: 
                + ". (d): bars are means over seeds, error bars +-1 std, dots the seeds; RCT marked by Welch's "
                "t-test against ours (* p < .005, ** p < .0005, † p < .05; no mark: p >= .05)."
                + (" " + "; ".join(notes) + "." if notes else ""))
-    fig.text(0.01, 0.01, caption, fontsize=8, wrap=True)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
-    path = out_dir / "fig6.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    (out_dir / "fig6.md").write_text(f"![Fig. 6](fig6.png)\n\n{caption}\n\n{reactivity_markdown(table)}")
-    return path, caption
+    return save_figure(fig, out_dir, "fig6", "Fig. 6", caption, bottom=0.08, extra=reactivity_markdown(table)), caption

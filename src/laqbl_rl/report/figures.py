@@ -73,6 +73,53 @@ def _stack(curves: dict, setting: str, method: str, column: str, smooth: int):
     return frames, values, seeds, note
 
 
+def curve_panel(ax, curves: dict, setting: str, column: str, smooth: int, title: str, ylabel: str) -> list[str]:
+    """Draw one panel: per method of ``setting`` the mean over seeds of ``column`` (line) and +-1 std over
+    seeds (band, ddof 1; none with one seed), x in frames; a panel without curves says so. Returns the
+    truncation notes of :func:`_stack` (for the caption)."""
+    from matplotlib.ticker import EngFormatter
+
+    notes = []
+    for method in METHODS:
+        got = _stack(curves, setting, method, column, smooth)
+        if got is None:
+            continue
+        frames, values, seeds, note = got
+        notes += [note] if note else []
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns (a scalar not logged yet)
+            mean = np.nanmean(values, axis=0)
+            std = np.nanstd(values, axis=0, ddof=1) if len(seeds) > 1 else None
+        ax.plot(frames, mean, color=_COLORS[method], label=f"{method} ({len(seeds)} seeds)")
+        if std is not None:
+            ax.fill_between(frames, mean - std, mean + std, color=_COLORS[method], alpha=0.2, linewidth=0)
+    if not ax.lines:
+        ax.text(0.5, 0.5, f"no curves of setting {setting}", ha="center", va="center", transform=ax.transAxes)
+        ax.set_xticks([])  # no frame axis to show (EngFormatter would label 0..1 as milli-frames)
+    else:
+        ax.legend(fontsize=8)
+    ax.set_title(title)
+    ax.set_xlabel("frames")
+    ax.xaxis.set_major_formatter(EngFormatter())  # 20k, 1M
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    return notes
+
+
+def save_figure(fig, out_dir: Path, name: str, title: str, caption: str, bottom: float, extra: str = "") -> Path:
+    """Put ``caption`` under ``fig``, save it as ``out_dir/<name>.png`` and write ``out_dir/<name>.md`` (the
+    image, the caption, then ``extra``); closes the figure and returns the PNG's path."""
+    import matplotlib.pyplot as plt
+
+    fig.text(0.01, 0.01, caption, fontsize=8, wrap=True)
+    fig.tight_layout(rect=(0, bottom, 1, 1))
+    path = out_dir / f"{name}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    (out_dir / f"{name}.md").write_text(f"![{title}]({name}.png)\n\n{caption}\n" + (f"\n{extra}" if extra else ""))
+    return path
+
+
 def fig3(curves: dict, out_dir: str | Path, smooth: int = 1) -> tuple[Path, str]:
     """Draw Fig. 3 into ``out_dir/fig3.png`` (and its caption into ``out_dir/fig3.md``).
 
@@ -88,7 +135,6 @@ def fig3(curves: dict, out_dir: str | Path, smooth: int = 1) -> tuple[Path, str]
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import EngFormatter
 
     if smooth < 1:
         raise ValueError(f"smooth must be >= 1 (a window of logged updates), got {smooth}")
@@ -97,39 +143,9 @@ def fig3(curves: dict, out_dir: str | Path, smooth: int = 1) -> tuple[Path, str]
     fig, axes = plt.subplots(1, 4, figsize=(18, 4.2))
     notes = []
     for ax, (label, setting, column, ylabel) in zip(axes, FIG3_PANELS):
-        drawn = 0
-        for method in METHODS:
-            got = _stack(curves, setting, method, column, smooth)
-            if got is None:
-                continue
-            frames, values, seeds, note = got
-            notes += [note] if note and note not in notes else []
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns (a scalar not logged yet)
-                mean = np.nanmean(values, axis=0)
-                std = np.nanstd(values, axis=0, ddof=1) if len(seeds) > 1 else None
-            ax.plot(frames, mean, color=_COLORS[method], label=f"{method} ({len(seeds)} seeds)")
-            if std is not None:
-                ax.fill_between(frames, mean - std, mean + std, color=_COLORS[method], alpha=0.2, linewidth=0)
-            drawn += 1
-        if not drawn:
-            ax.text(0.5, 0.5, f"no curves of setting {setting}", ha="center", va="center", transform=ax.transAxes)
-            ax.set_xticks([])  # no frame axis to show (EngFormatter would label 0..1 as milli-frames)
-        else:
-            ax.legend(fontsize=8)
-        ax.set_title(label)
-        ax.set_xlabel("frames")
-        ax.xaxis.set_major_formatter(EngFormatter())  # 20k, 1M
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
+        notes += [n for n in curve_panel(ax, curves, setting, column, smooth, label, ylabel) if n not in notes]
     caption = ("Fig. 3 from the result files: mean over seeds (line), band +-1 std over seeds (ddof 1; none "
                "with one seed); x: frames; "
                + (f"each seed smoothed over {smooth} logged updates (trailing mean)" if smooth > 1 else "no smoothing")
                + ". " + ("; ".join(notes) + "." if notes else "All seeds of a method have equal lengths."))
-    fig.text(0.01, 0.01, caption, fontsize=8, wrap=True)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    path = out_dir / "fig3.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    (out_dir / "fig3.md").write_text(f"![Fig. 3](fig3.png)\n\n{caption}\n")
-    return path, caption
+    return save_figure(fig, out_dir, "fig3", "Fig. 3", caption, bottom=0.06), caption

@@ -76,8 +76,7 @@ def reactivity_table(results: Results, settings: tuple[str, ...] = ("fig3b", "ta
     out = []
     for setting in settings:
         for depth in DEPTHS:
-            runs = {m: [run for (s, mm, _), run in sorted(results.runs.items())
-                        if s == setting and mm == m and depth in run["eval"]] for m in wanted}
+            runs = {m: results.runs_at(setting, m, depth) for m in wanted}
             evals = {m: [run["eval"][depth] for run in rs] for m, rs in runs.items()}
             for method in wanted:
                 if not runs[method]:

@@ -64,6 +64,11 @@ class Results:
     def settings(self) -> list[str]:
         return sorted({k[0] for k in (*self.runs, *self.curves)})
 
+    def runs_at(self, setting: str, method: str, depth: str) -> list[dict]:
+        """The runs of ``(setting, method)`` that have an eval row at ``depth``, in seed order."""
+        return [run for (s, m, _), run in sorted(self.runs.items())
+                if s == setting and m == method and depth in run["eval"]]
+
 
 def load_results(root: str | Path) -> Results:
     """Read ``root/runs/*.json`` and ``root/curves/*.csv``. Raises :class:`ResultsError` when ``root`` has

@@ -105,10 +105,8 @@ def table1(results: Results, setting: str = TABLE1_SETTING) -> list[dict]:
     order; keys in the module docstring. A method without runs at a depth has ``seeds`` 0 and ``None``s."""
     out = []
     for depth in DEPTHS:
-        evals = {m: [run["eval"][depth] for (s, mm, _), run in sorted(results.runs.items())
-                     if s == setting and mm == m and depth in run["eval"]] for m in METHODS}
-        runs = {m: [run for (s, mm, _), run in sorted(results.runs.items())
-                    if s == setting and mm == m and depth in run["eval"]] for m in METHODS}
+        runs = {m: results.runs_at(setting, m, depth) for m in METHODS}
+        evals = {m: [run["eval"][depth] for run in rs] for m, rs in runs.items()}
         for method in METHODS:
             rows = evals[method]
             row: dict = {"setting": setting, "depth": depth, "method": method, "seeds": len(rows)}

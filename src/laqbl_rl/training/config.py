@@ -81,13 +81,13 @@ class LossConfig:
     #: the policy loss: ``clip`` (the paper's and LTL2Action's clipped surrogate, ``clip_epsilon``) or ``kl``
     #: (beyond the paper: the PPO paper's adaptive KL penalty, TorchRL's ``KLPENPPOLoss``: the surrogate minus
     #: beta KL(old || new), beta doubled / halved when the KL is above 1.5 / below 1/1.5 of ``kl_target``;
-    #: README "Results", "Where PPO's steps go"). ``clip_epsilon`` still clips the value loss (``clip_value``)
+    #: docs/reactivity_log.md, "Where PPO's steps go"). ``clip_epsilon`` still clips the value loss (``clip_value``)
     policy_loss: str = "clip"
     kl_target: float = 0.01
     kl_beta: float = 1.0  #: the penalty's starting coefficient
     #: weight each decision's loss terms by 1 + c H(b) (H: the entropy of the belief weights, in nats; 0 for a
-    #: single formula, ln 2 = 0.69 for 0.5/0.5), normalised to mean 1 per minibatch; beyond the paper (README
-    #: "Results", "Where PPO's steps go": the decisions under an uncertain belief are few). 0: unweighted
+    #: single formula, ln 2 = 0.69 for 0.5/0.5), normalised to mean 1 per minibatch; beyond the paper
+    #: (docs/reactivity_log.md, "Where PPO's steps go": the decisions under an uncertain belief are few). 0: unweighted
     uncertainty_weight: float = 0.0
 
 
@@ -98,7 +98,7 @@ OPTIMIZERS = ("adam", "sgd")
 @dataclass
 class OptimConfig:
     #: ``adam`` (the paper's, LTL2Action's) or ``sgd`` (plain gradient steps of size ``lr``, with ``momentum``;
-    #: beyond the paper: README, "Results", "Where PPO's steps go")
+    #: beyond the paper: docs/reactivity_log.md, "Where PPO's steps go")
     name: str = "adam"
     lr: float = 3e-4
     momentum: float = 0.0  #: sgd only
