@@ -3,6 +3,7 @@ split between the PPO update, everything outside it (collection, advantages), an
 passes (wherever they run; its backward is part of the update).
 
 Usage: .venv/bin/python benchmarks/bench_train.py [--frames 10240] [--method ours] [--sync] [--num-envs 64]
+       [--device cuda]   (the update on a GPU, the envs and the collector on the CPU: the ``device`` key)
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ def main() -> None:
     p.add_argument("--method", default="ours")
     p.add_argument("--sync", action="store_true", help="collector.async_collection=false (collect, then update)")
     p.add_argument("--num-envs", type=int, default=None, help="env.num_envs (frames_per_batch stays 2048)")
+    p.add_argument("--device", default="cpu", help="the device key: where the PPO update runs (cpu, cuda, cuda:N)")
     args = p.parse_args()
     acc = {"gnn": 0.0, "update": 0.0}
 
@@ -50,7 +52,7 @@ def main() -> None:
     trainer_module.ppo_step = timed_update
     log_dir = tempfile.mkdtemp()
     overrides = {"method": args.method, "collector": {"total_frames": args.frames, "async_collection": not args.sync},
-                 "logger": {"log_dir": log_dir, "backend": "none", "progress_bar": False}}
+                 "logger": {"log_dir": log_dir, "backend": "none", "progress_bar": False}, "device": args.device}
     if args.num_envs:
         overrides["env"] = {"num_envs": args.num_envs}
     cfg = from_dict(overrides)
@@ -59,8 +61,9 @@ def main() -> None:
     wall = time.perf_counter() - t
     shutil.rmtree(log_dir, ignore_errors=True)
     mode = "sync (collect, then update; one process)" if args.sync else "async (collector in a worker process)"
+    where = "cpu" if args.device == "cpu" else f"{args.device} ({torch.cuda.get_device_name(args.device)})"
     print(f"end-to-end training, method={args.method}, {args.frames} frames, {cfg.env.num_envs} envs, {mode}, "
-          f"{torch.get_num_threads()} torch thread(s) in this process")
+          f"{torch.get_num_threads()} torch thread(s) in this process, update on {where}")
     print(f"  {args.frames / wall:,.0f} frames/s  (wall {wall:.1f} s, incl. start-up)")
     print(f"  PPO update (advantages included): {100 * acc['update'] / wall:.0f}% of wall")
     print(f"  R-GCN forward passes in this process (backward not included): {100 * acc['gnn'] / wall:.0f}%")

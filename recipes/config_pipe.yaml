@@ -8,6 +8,7 @@
 seed: 0
 method: ours            # ours | ltl2action | regular_query | query_action
 threads: 1              # torch intra-op threads
+device: cpu             # where the PPO update runs: cpu | cuda | cuda:N (envs, belief and collector stay on the CPU)
 resume: false           # continue from <logger.log_dir>/<run name>/checkpoint.pt
 init_from: ""           # warm start from another run's checkpoint.pt (same method/env/model; README, "Training")
 
@@ -68,10 +69,12 @@ optim:
   eps: 1.0e-8
   max_grad_norm: 0.5
   query_lr: null  # the query policy's own lr (null: lr; 0 holds it fixed; beyond the paper)
+  uncertain_head_lr: null  # lr of model.uncertain_head's second heads (null: the actor's lr; beyond the paper)
 
 model:
   belief_confidence: false  # append max_psi b(psi) to the policies' features (beyond the paper)
   top_branch_feature: false  # append the heaviest branch's own embedding f(x_top) next to e_b (beyond the paper)
+  uncertain_head: null  # a second actor head for decisions whose largest belief weight is below this (beyond the paper; needs belief_confidence)
 
 logger:
   backend: csv          # csv | tensorboard | none

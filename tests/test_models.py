@@ -12,6 +12,7 @@ from laqbl_rl.models import (
     GridCNN,
     ImageCNN,
     RGCNRootEncoder,
+    belief_embedding,
     make_actor_critic,
     make_laqbl_policies,
     unique_graphs,
@@ -98,6 +99,20 @@ def test_unique_graphs_reconstructs_rows():
     for full, uniq in zip(rows, (u_tok, u_par, u_et)):
         assert torch.equal(uniq[inverse], full[:, :n].long())
         assert bool((full[:, n:] == full[:1, n:]).all())  # the cut columns are padding only
+
+
+def test_unique_graphs_is_exact_when_every_row_hash_collides(monkeypatch):
+    tokens, parents, edge_types, _, mask = fake_beliefs((16,), k=4)
+    rows = [x.reshape(-1, 64)[mask.reshape(-1)] for x in (tokens, parents, edge_types)]
+    hashed = unique_graphs(*rows)
+    # all multipliers 0: every row hashes to 0, the check finds the collision and the row sort takes over
+    monkeypatch.setattr(belief_embedding, "_row_hash_coefficients",
+                        lambda n, device: torch.zeros(n, dtype=torch.int64, device=device))
+    u_tok, u_par, u_et, inverse = unique_graphs(*rows)
+    assert u_tok.shape[0] == hashed[0].shape[0] > 1
+    n = u_tok.shape[1]
+    for full, uniq in zip(rows, (u_tok, u_par, u_et)):
+        assert torch.equal(uniq[inverse], full[:, :n].long())
 
 
 @pytest.mark.parametrize("lead", [(5,), (3, 4)])

@@ -25,10 +25,12 @@ from .actor_critic import (
 )
 from .belief_embedding import BeliefLTLEmbedding, unique_graphs
 from .encoders import GridCNN, ImageCNN, RGCNRootEncoder
+from .uncertain_head import ConfidenceGatedHead
 
 __all__ = [
     "BELIEF_KEYS",
     "BeliefLTLEmbedding",
+    "ConfidenceGatedHead",
     "GridCNN",
     "ImageCNN",
     "LAQBLPolicies",

@@ -29,6 +29,7 @@ from .. import keys
 from ..methods import MethodSpec, method_spec
 from .belief_embedding import BeliefLTLEmbedding
 from .encoders import GridCNN, ImageCNN
+from .uncertain_head import ConfidenceGatedHead
 
 __all__ = [
     "BELIEF_KEYS", "LAQBLPolicies", "StateBeliefEncoder", "collection_actor", "features_key", "ltl2action_init_",
@@ -126,6 +127,7 @@ def make_actor_critic(
     ltl2action_init: bool = True,
     belief_confidence: bool = False,
     top_branch_feature: bool = False,
+    uncertain_head: float | None = None,
     spec=None,
 ) -> ActorValueOperator:
     """One policy ``pi(a | s, e_b)`` and its value function on one trunk, as TorchRL's
@@ -147,8 +149,14 @@ def make_actor_critic(
             :class:`StateBeliefEncoder`).
         top_branch_feature: the belief embedding also outputs the heaviest branch's own embedding ``f(x_top)``
             (beyond the paper: :class:`~laqbl_rl.models.BeliefLTLEmbedding` ``top_branch``).
+        uncertain_head: a second actor head for the decisions whose belief's largest weight is below this value
+            (beyond the paper: :class:`~laqbl_rl.models.uncertain_head.ConfidenceGatedHead`); needs
+            ``belief_confidence`` (the gate reads that feature). ``None``: one head, the paper's.
         spec: optional action spec for the ``ProbabilisticActor``.
     """
+    if uncertain_head is not None and not belief_confidence:
+        raise ValueError("uncertain_head gates the actor head on the belief's largest weight, the trunk's "
+                         "belief_confidence feature: pass belief_confidence=True too")
     embedding = BeliefLTLEmbedding(vocab_size, hidden=gnn_hidden, out=embedding_dim, layers=gnn_layers,
                                    top_branch=top_branch_feature)
     trunk_net = StateBeliefEncoder(state_encoder_factory(), embedding, belief_confidence)
@@ -157,6 +165,8 @@ def make_actor_critic(
     if ltl2action_init:
         for m in (trunk_net, actor_net, critic_net):
             ltl2action_init_(m)
+    if uncertain_head is not None:  # after the init: the two copies start equal
+        actor_net = ConfidenceGatedHead(actor_net, uncertain_head)
     feats = features_key(action_key)
     logits_key = f"{action_key}_logits"
     trunk = TensorDictModule(trunk_net, in_keys=[observation_key, *BELIEF_KEYS], out_keys=[feats])

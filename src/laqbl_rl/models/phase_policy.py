@@ -44,10 +44,10 @@ class PhaseGatedPolicy(TensorDictModuleBase):
             for key in actor.out_keys:
                 if sub.numel():
                     value = sub.get(key)
-                    full = torch.zeros((*phase.shape, *value.shape[1:]), dtype=value.dtype)
+                    full = torch.zeros((*phase.shape, *value.shape[1:]), dtype=value.dtype, device=value.device)
                     full[rows] = value
                 else:
-                    full = self._default(key, phase.shape, n)
+                    full = self._default(key, phase.shape, n).to(phase.device)
                 tensordict.set(key, full)
         return tensordict
 

@@ -77,25 +77,28 @@ def decision_point_gae(reward: torch.Tensor, done: torch.Tensor, own: torch.Tens
     b, t_len = reward.shape
     reward, value = reward.float(), value.float()
     done, own = done.bool(), own.bool()
-    zeros = torch.zeros(b)
+    dev = reward.device
+    zeros = torch.zeros(b, device=dev)
     nv = torch.where(next_own, next_value.float(), zeros)  # value of the next own decision
     na = zeros.clone()  # advantage at the next own decision
     pr = zeros.clone()  # discounted reward from the current position to the next own decision (excl.)
-    pd = torch.ones(b)  # discount from the current position to the next own decision
+    ones = torch.ones(b, device=dev)
+    pd = ones.clone()  # discount from the current position to the next own decision
     valid_next = next_own.clone()
-    adv = torch.zeros(b, t_len)
-    valid = torch.zeros(b, t_len, dtype=torch.bool)
+    adv = torch.zeros(b, t_len, device=dev)
+    valid = torch.zeros(b, t_len, dtype=torch.bool, device=dev)
+    own_gamma, step_gammas = torch.full((b,), gamma, device=dev), torch.full((b,), step_gamma, device=dev)
     for t in range(t_len - 1, -1, -1):
         d = done[:, t]
         # the episode ended at t: nothing after t counts (and the decision is complete)
         nv = torch.where(d, zeros, nv)
         na = torch.where(d, zeros, na)
         pr = torch.where(d, zeros, pr)
-        pd = torch.where(d, torch.ones(b), pd)
+        pd = torch.where(d, ones, pd)
         valid_next = valid_next | d
         o = own[:, t]
         pr = reward[:, t] + step_gamma * pr
-        pd = torch.where(o, torch.full((b,), gamma), torch.full((b,), step_gamma)) * pd
+        pd = torch.where(o, own_gamma, step_gammas) * pd
         a = pr + pd * nv - value[:, t] + lmbda * pd * na
         adv[:, t] = torch.where(o, a, zeros)
         valid[:, t] = o & valid_next
@@ -103,6 +106,6 @@ def decision_point_gae(reward: torch.Tensor, done: torch.Tensor, own: torch.Tens
         nv = torch.where(o, value[:, t], nv)
         na = torch.where(o, a, na)
         pr = torch.where(o, zeros, pr)
-        pd = torch.where(o, torch.ones(b), pd)
+        pd = torch.where(o, ones, pd)
         valid_next = valid_next | o
     return adv, adv + value, valid

@@ -14,6 +14,8 @@ from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from ..env_options import PipeOptions
 
 __all__ = [
@@ -107,6 +109,10 @@ class OptimConfig:
     #: the query policy's own Adam learning rate (beyond the paper; README, "Per-actor settings of the query
     #: policy"); null: ``lr``, the paper's one setting for both. 0 holds pi^q (and its critic) fixed
     query_lr: float | None = None
+    #: the learning rate of the second actor heads of ``model.uncertain_head`` (beyond the paper); null: the
+    #: actor's own. Adam scales every parameter's step to ~lr, so a head that only the rare uncertain decisions
+    #: train moves as far per update as the shared one; this sets its step apart
+    uncertain_head_lr: float | None = None
 
 
 @dataclass
@@ -117,6 +123,10 @@ class ModelConfig:
     #: also feed each policy the heaviest belief branch's own embedding f(x_top) next to e_b (beyond the paper:
     #: README, "The most likely branch's embedding"); false: the paper's e_b alone
     top_branch_feature: bool = False
+    #: a second actor head, in each policy, for the decisions whose belief's largest weight is below this value
+    #: (e.g. 0.75: the states after a Beginner reading); beyond the paper (README, "Training"); needs
+    #: model.belief_confidence=true. null: one head, the paper's
+    uncertain_head: float | None = None
 
 
 @dataclass
@@ -137,6 +147,10 @@ class TrainConfig:
     seed: int = 0
     method: str = "ours"  #: ours | ltl2action | regular_query | query_action
     threads: int = 1  #: torch intra-op threads (the collector and the update share the machine's cores)
+    #: where the PPO update runs: ``cpu`` (default, the tested path) or ``cuda`` / ``cuda:N``. The models are
+    #: trained there; the envs, the belief and the collector's copy of the policy stay on the CPU, and the
+    #: trained weights are copied back to that copy after every update (trainer.train)
+    device: str = "cpu"
     resume: bool = False  #: continue from <log_dir>/<exp_name>/checkpoint.pt
     #: warm start: the model weights of this checkpoint (another run's checkpoint.pt, same method, env and
     #: model settings) initialise a new run, e.g. a curriculum from the ladder's rung 2 to rung 3; frames,
@@ -194,6 +208,14 @@ class TrainConfig:
                 cnn_detector(self.env.detector_checkpoint, self.env.p_expert, 0)
             except (ValueError, FileNotFoundError) as e:
                 raise ConfigError(f"env.detector=cnn: {e}") from None
+        if self.model.uncertain_head is not None:
+            if not 0.0 < self.model.uncertain_head <= 1.0:
+                raise ConfigError(f"model.uncertain_head={self.model.uncertain_head} must be in (0, 1] (the belief "
+                                  "weight below which the second head decides), or null for one head")
+            if not self.model.belief_confidence:
+                raise ConfigError("model.uncertain_head gates each actor head on the belief's largest weight, the "
+                                  "trunk's confidence feature: set model.belief_confidence=true too")
+        check_device(self.device, present=False)  # the name; train() checks the machine has it
         if self.init_from and not Path(self.init_from).is_file():
             raise ConfigError(f"init_from={self.init_from!r}: no such checkpoint file; give the path of a run's "
                               "checkpoint.pt, or init_from='' to start from fresh weights")
@@ -262,7 +284,10 @@ class TrainConfig:
             raise ConfigError(f"optim.name={self.optim.name!r}: choose one of {OPTIMIZERS}")
         if not 0.0 <= self.optim.momentum < 1.0 or (self.optim.momentum and self.optim.name != "sgd"):
             raise ConfigError(f"optim.momentum={self.optim.momentum} must be in [0, 1) and is for optim.name=sgd only")
-        for name in ("lr", "query_lr"):
+        if self.optim.uncertain_head_lr is not None and self.model.uncertain_head is None:
+            raise ConfigError("optim.uncertain_head_lr is the learning rate of model.uncertain_head's second heads: "
+                              "set model.uncertain_head too, or leave it null")
+        for name in ("lr", "query_lr", "uncertain_head_lr"):
             value = getattr(self.optim, name)
             if value is not None and value < 0:
                 raise ConfigError(f"optim.{name} must be >= 0 (the optimizer's step size; 0 holds the actor fixed), "
@@ -279,6 +304,29 @@ class TrainConfig:
         if self.logger.backend not in ("csv", "tensorboard", "none"):
             raise ConfigError(f"logger.backend={self.logger.backend!r}: choose csv, tensorboard or none")
         return self
+
+
+def check_device(device: str, *, present: bool = True) -> torch.device:
+    """``device`` (the ``device`` key) as a ``torch.device``; a :class:`ConfigError` naming the fix when it is not a
+    CPU or CUDA device, or (``present``) not one this machine has. :meth:`TrainConfig.validate` checks the name
+    only (a checkpoint trained on a GPU is evaluated or resumed on a CPU machine); training checks the machine,
+    before it touches the run folder."""
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise ConfigError(f"device={device!r} is not a torch device: use cpu, cuda or cuda:N") from None
+    if dev.type not in ("cpu", "cuda"):
+        raise ConfigError(f"device={device!r}: the update runs on cpu or cuda (cuda:N), not on {dev.type}")
+    if dev.type == "cpu" or not present:
+        return dev
+    if not torch.cuda.is_available():
+        raise ConfigError(f"device={device!r}, but this torch sees no CUDA device (torch.cuda.is_available() is "
+                          f"False, torch {torch.__version__}): train with device=cpu (the default), or on a machine "
+                          "with an NVIDIA GPU and a CUDA build of torch")
+    if dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise ConfigError(f"device={device!r}: this machine has {torch.cuda.device_count()} CUDA device(s), "
+                          f"numbered from 0: use cuda:0 .. cuda:{torch.cuda.device_count() - 1}")
+    return dev
 
 
 def _largest_formula(env: EnvConfig) -> int:

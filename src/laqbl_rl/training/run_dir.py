@@ -43,7 +43,7 @@ RUN_MARKERS = (CHECKPOINT, "config.json", "logs", "tensorboard")
 #: ``logger.log_dir`` is among them: the checkpoint was found in <log_dir>/<run name>, so a different
 #: log_dir means the run folder was moved or copied (or the same folder is named by another path, e.g.
 #: relative vs absolute); refusing it would make a moved run impossible to resume.
-SAFE_KEYS = frozenset({"collector.total_frames", "threads", "resume", "env.num_workers"})
+SAFE_KEYS = frozenset({"collector.total_frames", "threads", "device", "resume", "env.num_workers"})
 #: the run's name identifies it: a renamed run folder is refused (rename it back, or train a new run)
 UNSAFE_LOGGER_KEYS = frozenset({"logger.exp_name"})
 
@@ -66,7 +66,7 @@ class RunFolder(NamedTuple):
 
 def safe_to_change(key: str) -> bool:
     """Whether a resumed run may change config ``key`` (dotted): the frame budget, the torch threads, the
-    pipe env's render processes, ``resume`` itself and the logger settings except the run name."""
+    update's device, the pipe env's render processes, ``resume`` itself and the logger settings except the run name."""
     return key in SAFE_KEYS or (key.startswith("logger.") and key not in UNSAFE_LOGGER_KEYS)
 
 
@@ -101,13 +101,16 @@ def config_differences(saved: dict, cfg: TrainConfig) -> list[tuple[str, Any, An
 def warm_start_state(cfg: TrainConfig) -> dict | None:
     """The checkpoint of ``cfg.init_from`` (``None`` without one). Its method, env name, observation view
     (``env.agent_centric``: the policy's input) and ``model.*`` settings must be this run's: otherwise a
-    :class:`~laqbl_rl.training.config.ConfigError` listing each difference."""
+    :class:`~laqbl_rl.training.config.ConfigError` listing each difference. One exception: a checkpoint without
+    ``model.uncertain_head`` warm-starts a run with it (both head copies start as the checkpoint's head)."""
     if not cfg.init_from:
         return None
     state = load_checkpoint(cfg.init_from)
     old, new = _flat(to_dict(from_dict(state["config"]))), _flat(to_dict(cfg))
     diffs = [f"{k}: checkpoint {old.get(k)!r}, this run {v!r}" for k, v in new.items()
-             if (k in ("method", "env.name", "env.agent_centric") or k.startswith("model.")) and old.get(k) != v]
+             if (k in ("method", "env.name", "env.agent_centric") or k.startswith("model.")) and old.get(k) != v
+             # a plain head loads into both copies of model.uncertain_head's (models.uncertain_head)
+             and not (k == "model.uncertain_head" and old.get(k) is None)]
     if diffs:
         raise ConfigError(f"init_from={cfg.init_from!r} was trained with other models than this run would build "
                           f"({'; '.join(diffs)}): set these keys as the checkpoint has them, or init_from=''")
@@ -153,7 +156,7 @@ def _refusal(run_dir: Path, found: list[str]) -> str:
 def _mismatch(ckpt_path: Path, diffs: list[tuple[str, Any, Any]]) -> str:
     lines = "\n".join(f"  - {k}: checkpoint {old!r}, now {new!r}" for k, old, new in diffs)
     return (f"cannot resume {ckpt_path}: it was trained with a different config:\n{lines}\n"
-            "A resumed run may change only collector.total_frames, threads, env.num_workers, resume and the "
+            "A resumed run may change only collector.total_frames, threads, device, env.num_workers, resume and the "
             "logger settings other than exp_name. Use the checkpoint's values to continue it, or "
             "train a new run (logger.exp_name=<new name>, or logger.overwrite=true to replace this one).")
 

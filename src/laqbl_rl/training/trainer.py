@@ -4,11 +4,13 @@ trained by PPO on the shared env; Section V.B.2 and LTL2Action's hyperparameters
 One TorchRL ``Collector`` steps the full transform stack; every step writes both action keys. Each
 actor has its own critic, GAE (:func:`~laqbl_rl.training.advantage.decision_point_gae`: an actor
 learns only from its own steps, and rewards arriving on the other actor's steps are credited to its
-preceding decision), ``ClipPPOLoss`` and Adam optimizer. :func:`train` is the whole loop.
+preceding decision), ``ClipPPOLoss`` and Adam optimizer. :func:`train` is the whole loop. The update runs on ``cfg.device``
+(:func:`learner_models`; the collector's policy stays on the CPU and gets the weights after each update).
 """
 
 from __future__ import annotations
 
+import copy
 import functools
 import math
 import time
@@ -24,17 +26,17 @@ from .. import keys
 from ..belief import annealed_bonus
 from ..methods import QUERY_PHASE
 from ..metrics import EpisodeMetrics
-from ..models import value_operator
+from ..models import ConfidenceGatedHead, value_operator
 from ..transforms import EXPERT, BeliefProgression
 from .advantage import decision_point_gae
 from .bonus_gate import BonusGate
 from .build import AgentModels, build_models, make_env_for
 from .checkpoint import load_models, rng_state, save_checkpoint, set_rng_state
-from .config import TrainConfig, to_dict
+from .config import TrainConfig, check_device, to_dict
 from .run_dir import open_run
 
-__all__ = ["AgentModels", "build_models", "decision_weights", "make_env_for", "ppo_step", "set_bonus_clock", "train",
-           "update_actor"]
+__all__ = ["AgentModels", "build_models", "copy_weights_", "decision_weights", "learner_models", "make_env_for",
+           "ppo_step", "set_bonus_clock", "train", "update_actor"]
 
 
 def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int, frames_done: int = 0):
@@ -121,12 +123,23 @@ def _make_learners(cfg: TrainConfig, models: AgentModels) -> list[_Learner]:
         params = list({id(p): p for p in (*policy.parameters(), *loss.parameters())}.values())
         # fused: one kernel for all parameters (CPU and CUDA), the same maths as the default loop
         lr = cfg.optim.query_lr if key == keys.QUERY and cfg.optim.query_lr is not None else cfg.optim.lr
+        groups = _param_groups(params, policy, lr, cfg.optim.uncertain_head_lr)
         if cfg.optim.name == "sgd":
-            optim = torch.optim.SGD(params, lr=lr, momentum=cfg.optim.momentum)
+            optim = torch.optim.SGD(groups, lr=lr, momentum=cfg.optim.momentum)
         else:
-            optim = torch.optim.Adam(params, lr=lr, eps=cfg.optim.eps, fused=True)
+            optim = torch.optim.Adam(groups, lr=lr, eps=cfg.optim.eps, fused=True)
         out.append(_Learner(key, phase, policy.module[0], value_operator(policy), loss, optim))
     return out
+
+
+def _param_groups(params: list, policy: nn.Module, lr: float, uncertain_lr: float | None) -> list[dict]:
+    """One parameter group at ``lr``; with ``optim.uncertain_head_lr``, the second heads of
+    ``model.uncertain_head`` (:class:`~laqbl_rl.models.ConfidenceGatedHead` ``.uncertain``) in a group of their own."""
+    if uncertain_lr is None:
+        return [{"params": params}]
+    apart = {id(p) for m in policy.modules() if isinstance(m, ConfidenceGatedHead) for p in m.uncertain.parameters()}
+    return [{"params": [p for p in params if id(p) not in apart]},
+            {"params": [p for p in params if id(p) in apart], "lr": uncertain_lr}]
 
 
 @torch.no_grad()
@@ -137,19 +150,20 @@ def _advantages(batch, ln: _Learner, cfg: TrainConfig) -> torch.Tensor:
     The critic runs on this actor's own steps only (``decision_point_gae`` reads V on own steps alone;
     ``<key>_value`` is 0 elsewhere), and on the trunk's input keys only."""
     b, t = batch.shape
+    dev = batch.device
     last = batch[:, -1].get("next")
     if ln.phase is None:
-        own, next_own = torch.ones(b, t, dtype=torch.bool), torch.ones(b, dtype=torch.bool)
+        own, next_own = torch.ones(b, t, dtype=torch.bool, device=dev), torch.ones(b, dtype=torch.bool, device=dev)
     else:
         own, next_own = batch.get(keys.PHASE) == ln.phase, last.get(keys.PHASE) == ln.phase
     value_key = f"{ln.key}_value"
     rows = own.reshape(-1).nonzero().squeeze(-1)
-    value = torch.zeros(b * t)
+    value = torch.zeros(b * t, device=dev)
     if rows.numel():
         value[rows] = ln.value(batch.select(*ln.trunk.in_keys).reshape(-1)[rows]).get(value_key).reshape(-1)
     value = value.reshape(b, t)
     last = last.select(*ln.trunk.in_keys)
-    next_value = torch.zeros(b)
+    next_value = torch.zeros(b, device=dev)
     if next_own.any():
         next_value[next_own] = ln.value(last[next_own]).get(value_key).reshape(-1)
     adv, target, valid = decision_point_gae(
@@ -213,7 +227,7 @@ def update_actor(ln: _Learner, data, cfg: TrainConfig) -> dict[str, float]:
     Adam step. Returns the mean of the loss terms and of the gradient norm."""
     sums, count = dict.fromkeys(_TERMS + ("grad_norm",), 0.0), 0
     for _ in range(cfg.loss.epochs):
-        for idx in torch.randperm(data.shape[0]).split(cfg.loss.minibatch_size):
+        for idx in torch.randperm(data.shape[0], device=data.device).split(cfg.loss.minibatch_size):
             mb = ln.trunk(data[idx])  # <key>_features, once for both heads
             terms = ln.loss(mb)
             weights = decision_weights(mb, cfg.loss.uncertainty_weight)
@@ -221,7 +235,8 @@ def update_actor(ln: _Learner, data, cfg: TrainConfig) -> dict[str, float]:
             loss = sum(_weighted_mean(terms[k], weights) for k in _LOSS_TERMS if k in terms.keys())
             ln.optim.zero_grad()
             loss.backward()
-            grad = torch.nn.utils.clip_grad_norm_(ln.optim.param_groups[0]["params"], cfg.optim.max_grad_norm)
+            grad = torch.nn.utils.clip_grad_norm_([p for g in ln.optim.param_groups for p in g["params"]],
+                                                  cfg.optim.max_grad_norm)
             ln.optim.step()
             for k in _TERMS:
                 if k in terms.keys():
@@ -234,6 +249,7 @@ def update_actor(ln: _Learner, data, cfg: TrainConfig) -> dict[str, float]:
 def train(cfg: TrainConfig) -> dict:
     """Train ``cfg.method`` and return the last logged metrics. Resumes when ``cfg.resume``."""
     torch.set_num_threads(cfg.threads)
+    device = check_device(cfg.device)  # before the run folder is touched: a missing GPU changes nothing there
     # the run folder: refuses to mix two runs or to resume with another config, loads the checkpoint
     # when resuming (or init_from's for a new run), removes killed saves' temp files, opens the logger,
     # writes config.json (run_dir.py)
@@ -243,16 +259,18 @@ def train(cfg: TrainConfig) -> dict:
     # a resumed run starts fresh episodes from a seed of its own (the map stays: map_seed = cfg.seed)
     env = make_env_for(cfg, cfg.env.num_envs, cfg.seed + 1_000_003 * updates, map_seed=cfg.seed,
                        frames_done=frames if gate is None else gate.clock)
-    models = build_models(cfg, env)
-    learners = _make_learners(cfg, models)
+    models = build_models(cfg, env)  # the collector's policy, on the CPU; checkpoints are written from it
     if warm is not None:
         load_models(models, warm, cfg.init_from)
         print(f"[laqbl_rl] run {cfg.run_name}: weights from {cfg.init_from} ({warm.get('frames', 0)} frames)",
               flush=True)
     if state is not None:
         load_models(models, state, ckpt_path)
+    trained = learner_models(models, device)  # what the update trains, on cfg.device
+    learners = _make_learners(cfg, trained)
+    if state is not None:
         for ln in learners:
-            ln.optim.load_state_dict(state["optimizers"][ln.key])
+            ln.optim.load_state_dict(state["optimizers"][ln.key])  # Adam moves its state to its parameters' device
         set_rng_state(state["rng"])
     print(f"[laqbl_rl] run {cfg.run_name}: logs in {run_dir} ({cfg.logger.backend}), checkpoint {ckpt_path}"
           + (f", resumed at {frames} frames" if state is not None else ""), flush=True)
@@ -279,7 +297,9 @@ def train(cfg: TrainConfig) -> dict:
             batch = batch.reshape(cfg.env.num_envs, -1) if batch.ndim == 1 else batch
             episodes = EpisodeMetrics(batch.shape[0])
             episodes.update_batch(batch)
-            losses = ppo_step(batch, learners, cfg)
+            losses = ppo_step(batch.to(device), learners, cfg)
+            if trained is not models:  # the update ran on cfg.device: the collector's copy gets its weights
+                copy_weights_(models, trained)
             collector.update_policy_weights_()
             bonus_frames = None if gate is None else gate.clock  # the gated clock at this batch's resets
             if gate is not None:  # r~'s clock runs only while through is read (training.bonus_gate)
@@ -303,6 +323,27 @@ def train(cfg: TrainConfig) -> dict:
         if bar is not None:
             bar.close()
     return metrics_out
+
+
+def learner_models(models: AgentModels, device: torch.device) -> AgentModels:
+    """The models the PPO update trains on ``device`` (the ``device`` key): ``models`` itself where they already
+    are there (the CPU path: one set of weights), else a copy moved there. The collector keeps running
+    ``models`` on the CPU beside the envs; :func:`copy_weights_` brings them the trained weights."""
+    here = next(models.parameters()).device
+    return models if here == device else copy.deepcopy(models).to(device)
+
+
+@torch.no_grad()
+def copy_weights_(dst: nn.Module, src: nn.Module) -> None:
+    """Copy every parameter and buffer of ``src`` into ``dst``'s own tensors, in place (same layout, any
+    devices): the collector's policy (and the async worker's shared copy, through ``update_policy_weights_``)
+    keep their storage."""
+    theirs = src.state_dict()
+    mine = dst.state_dict()
+    if theirs.keys() != mine.keys():
+        raise RuntimeError("copy_weights_: the two models have different layouts")
+    for name, t in mine.items():
+        t.copy_(theirs[name])
 
 
 def _progress(cfg: TrainConfig, frames: int):
