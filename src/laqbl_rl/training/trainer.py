@@ -4,8 +4,9 @@ trained by PPO on the shared env; Section V.B.2 and LTL2Action's hyperparameters
 One TorchRL ``Collector`` steps the full transform stack; every step writes both action keys. Each
 actor has its own critic, GAE (:func:`~laqbl_rl.training.advantage.decision_point_gae`: an actor
 learns only from its own steps, and rewards arriving on the other actor's steps are credited to its
-preceding decision), ``ClipPPOLoss`` and Adam optimizer. :func:`train` is the whole loop. The update runs on ``cfg.device``
-(:func:`learner_models`; the collector's policy stays on the CPU and gets the weights after each update).
+preceding decision), ``ClipPPOLoss`` and Adam optimizer. :func:`train` is the whole loop. The update runs
+on ``cfg.device`` (:func:`learner_models`; the collector's policy stays on the CPU and gets the weights after
+each update).
 """
 
 from __future__ import annotations
