@@ -6,6 +6,9 @@ graphs, then an ``index_add`` with the belief weights) with
 * ``per-slot batched``: one R-GCN pass over every filled (sample, slot) graph, no deduplication;
 * ``per-slot loop``: the naive reference, one R-GCN call per filled slot.
 
+and times the deduplication itself: :func:`~laqbl_rl.models.unique_graphs` (rows grouped by a checked
+64-bit hash) against the row sort ``torch.unique(dim=0)`` it replaced, on the same filled rows.
+
 Default batch: 256 samples x K=8 slots x N=64 nodes, 1..8 filled slots per sample, formulas drawn
 from ~30 distinct ones (grid tasks of Sec. VI.B.1 and their progressions), as in one PPO minibatch.
 
@@ -26,7 +29,7 @@ from laqbl_rl import keys
 from laqbl_rl.graphs import FormulaGraphEncoder, to_pyg_batch
 from laqbl_rl.ltl import progress
 from laqbl_rl.ltl.samplers import make_sampler
-from laqbl_rl.models import BELIEF_KEYS, BeliefLTLEmbedding, make_laqbl_policies
+from laqbl_rl.models import BELIEF_KEYS, BeliefLTLEmbedding, make_laqbl_policies, unique_graphs
 
 PROPS = tuple("abcdefghijkl")
 
@@ -78,6 +81,26 @@ def per_slot_loop(emb, tokens, parents, edge_types, weights, mask):
     return torch.stack(out)
 
 
+def unique_by_row_sort(tokens, parents, edge_types):
+    """The deduplication before the hash: the same packing, then ``torch.unique(dim=0)`` (a sort of the rows)."""
+    tok, par, et = tokens.long(), parents.long(), edge_types.long()
+    n = max(int((tok != 0).any(dim=0).sum()), 1)
+    packed = (tok[:, :n] << 24) | ((par[:, :n] + 1) << 8) | (et[:, :n] & 0xFF)
+    return torch.unique(packed, dim=0, return_inverse=True)
+
+
+def time_calls(fn, args, repeats: int) -> float:
+    """Median seconds of one call over ``repeats`` rounds of 20 calls."""
+    fn(*args)
+    rounds = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(20):
+            fn(*args)
+        rounds.append((time.perf_counter() - t0) / 20)
+    return statistics.median(rounds)
+
+
 def time_fwd_bwd(fn, module, batch, repeats: int, warmup: int = 3) -> tuple[float, torch.Tensor]:
     times = []
     for i in range(warmup + repeats):
@@ -118,6 +141,12 @@ def main() -> None:
     for name, t in (("dedup (BeliefLTLEmbedding)", t_dedup), ("per-slot batched", t_batched),
                     ("per-slot loop (naive)", t_loop)):  # fmt: skip
         print(f"{name:<28}{t * 1e3:>12.1f}{t / t_dedup:>9.1f}x")
+
+    rows = [t.reshape(-1, args.n)[batch[-1].reshape(-1)] for t in batch[:3]]
+    assert unique_graphs(*rows)[0].shape[0] == unique_by_row_sort(*rows)[0].shape[0]
+    t_hash, t_sort = time_calls(unique_graphs, rows, 7), time_calls(unique_by_row_sort, rows, 7)
+    print(f"{'dedup: hash (unique_graphs)':<28}{t_hash * 1e3:>12.2f}   row sort torch.unique(dim=0) "
+          f"{t_sort * 1e3:.2f} ms ({t_sort / t_hash:.1f}x)")
 
     nets = make_laqbl_policies(vocab, state="grid")
     obs = (torch.rand(args.samples, 13, 7, 7) < 0.1).float()
