@@ -28,7 +28,7 @@ import torch
 from laqbl_rl import keys
 from laqbl_rl.ltl import TRUE, progress
 from laqbl_rl.training.checkpoint import load_policy_for_eval
-from laqbl_rl.transforms.belief_progression import BeliefProgression
+from laqbl_rl.transforms import belief_transform_of
 
 
 def main() -> None:
@@ -45,7 +45,7 @@ def main() -> None:
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)  # the policy's action draws: the same command gives the same counts
     env, policy, _info = load_policy_for_eval(args.checkpoint, None, args.num_envs, args.seed, p_expert=args.p_expert)
-    progression = next((t for t in env.transform if isinstance(t, BeliefProgression)), None)
+    progression = belief_transform_of(env)
     if progression is None or progression.most_likely:
         p.error(f"{args.checkpoint}: its method keeps no belief over branches (most likely progression or none)")
     props = progression.propositions

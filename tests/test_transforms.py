@@ -27,6 +27,7 @@ from laqbl_rl.transforms import (
     LabelingFunction,
     QueryAsAction,
     QueryTurns,
+    belief_transform_of,
 )
 
 torch.set_num_threads(1)
@@ -1000,3 +1001,14 @@ def test_transforms_declare_every_key_they_write(method):
     written = set(td.get("next").keys()) - base_next
     declared = {k for t in env.transform for k in t.out_keys}
     assert written <= declared, written - declared
+
+
+def test_belief_transform_of_finds_the_stacks_belief_or_names_who_needs_one():
+    env = make_grid_env(2, "ours", seed=0)
+    found = belief_transform_of(env)
+    assert isinstance(found, BeliefProgression) and found is next(t for t in env.transform
+                                                                  if isinstance(t, BeliefProgression))
+    bare = TransformedEnv(_base(), Compose(EventDetector(PROPS)))
+    assert belief_transform_of(bare) is None and belief_transform_of(_base()) is None
+    with pytest.raises(ValueError, match="ScriptedPolicy needs an env stack with a BeliefProgression"):
+        belief_transform_of(bare, needed_by="ScriptedPolicy")

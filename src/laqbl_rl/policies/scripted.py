@@ -27,7 +27,7 @@ from .. import keys
 from ..envs.cells import DOWN, LEFT, RIGHT, UP
 from ..ltl import Formula
 from ..methods import MOVE_PHASE, QUERY_PHASE
-from ..transforms import BeliefProgression
+from ..transforms import belief_transform_of
 
 __all__ = ["SCRIPTED_POLICIES", "ScriptedPolicy", "sequences"]
 
@@ -75,10 +75,7 @@ class ScriptedPolicy:
         self.behaviour = behaviour
         self.confidence = confidence
         self.base = env.base_env
-        beliefs = [t for t in env.transform if isinstance(t, BeliefProgression)]
-        if not beliefs:
-            raise ValueError("ScriptedPolicy needs an env stack with a BeliefProgression transform")
-        self.belief = beliefs[0]
+        self.belief = belief_transform_of(env, needed_by="ScriptedPolicy")
         props = self.base.propositions
         self.uncertain = {p for g in self.base.uncertain_groups for p in g}
         self.group_of = {p: gi for gi, g in enumerate(self.base.uncertain_groups) for p in g}

@@ -33,7 +33,7 @@ from torchrl.envs.utils import step_mdp
 from .. import keys
 from ..graphs import FormulaVocabulary, decode
 from ..methods import QUERY_PHASE
-from ..transforms import BeliefProgression
+from ..transforms import belief_transform_of
 from ..transforms.event_detector import ACCURACY, BEGINNER, EXPERT, PERFECT
 from .draw import draw_grid
 from .panel import PanelInfo, draw_banner, draw_panel
@@ -99,8 +99,7 @@ class EpisodeRecorder:
         self.props = tuple(self.base.propositions)
         self.groups = tuple(tuple(g) for g in self.base.uncertain_groups)
         self.vocab = FormulaVocabulary(self.props)
-        beliefs = [t for t in env.transform if isinstance(t, BeliefProgression)]
-        self.belief_t = beliefs[0] if beliefs else None
+        self.belief_t = belief_transform_of(env)
         self.max_steps = int(getattr(self.base, "max_steps", 0))
 
     # -- reading the tensordict -----------------------------------------------------------------------

@@ -28,7 +28,7 @@ from ..belief import annealed_bonus
 from ..methods import QUERY_PHASE
 from ..metrics import EpisodeMetrics
 from ..models import ConfidenceGatedHead, value_operator
-from ..transforms import EXPERT, BeliefProgression
+from ..transforms import EXPERT, belief_transform_of
 from .advantage import decision_point_gae
 from .bonus_gate import BonusGate
 from .build import AgentModels, build_models, make_env_for
@@ -368,12 +368,11 @@ def _bonus_gate(cfg: TrainConfig, state: dict | None) -> BonusGate | None:
 def set_bonus_clock(env, frames: int) -> None:
     """Set the bonus schedule's clock of ``env``'s :class:`~laqbl_rl.transforms.BeliefProgression`: the
     episodes it resets from now on pay r~ annealed at ``frames`` (it counts on from there as it steps)."""
-    beliefs = [t for t in getattr(env, "transform", ()) if isinstance(t, BeliefProgression)]
-    if not beliefs:
+    belief = belief_transform_of(env)
+    if belief is None:
         raise RuntimeError(f"set_bonus_clock: {type(env).__name__} has no BeliefProgression in its transforms (the "
                            "bonus gate drives the env the trainer built with make_env_for)")
-    for t in beliefs:
-        t.frames = int(frames)
+    belief.frames = int(frames)
 
 
 def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, cfg: TrainConfig,

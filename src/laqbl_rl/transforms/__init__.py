@@ -8,7 +8,7 @@ and the phase constants of ``laqbl_rl.methods``, which imports none of them eith
 projects can stack it on their own envs (see README, "Using the transforms on your own env").
 """
 
-from .belief_progression import BeliefProgression
+from .belief_progression import BeliefProgression, belief_transform_of
 from .event_detector import ACCURACY, BEGINNER, DETECTOR_KINDS, EXPERT, PERFECT, EventDetector
 from .labels import LabelingFunction
 from .query import QueryAsAction, QueryTurns
@@ -20,6 +20,7 @@ __all__ = [
     "EXPERT",
     "PERFECT",
     "BeliefProgression",
+    "belief_transform_of",
     "EventDetector",
     "LabelingFunction",
     "QueryAsAction",

@@ -50,9 +50,19 @@ from ..ltl import progress
 from ..ltl.samplers import GridTaskSampler, TaskSampler
 from ._util import check_labels, check_when_stacked, reset_mask
 
-__all__ = ["BeliefProgression"]
+__all__ = ["BeliefProgression", "belief_transform_of"]
 
 _BOOL_OUT = (keys.SUCCESS, keys.COMPLETED_UNCERTAIN, keys.TRUTH_UNCERTAIN)
+
+
+def belief_transform_of(env, needed_by: str | None = None):
+    """The :class:`BeliefProgression` of the env stack ``env`` (a ``TransformedEnv``; the first, a stack has one),
+    or ``None`` where it has none; with ``needed_by`` (who asks), a ``ValueError`` that names it instead."""
+    found = next((t for t in getattr(env, "transform", ()) if isinstance(t, BeliefProgression)), None)
+    if found is None and needed_by is not None:
+        raise ValueError(f"{needed_by} needs an env stack with a BeliefProgression transform; "
+                         f"{type(env).__name__} has none (build it with make_grid_env or make_pipe_env)")
+    return found
 
 
 def _check_batched(labels, propositions) -> None:
