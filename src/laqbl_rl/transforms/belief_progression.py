@@ -155,7 +155,10 @@ class BeliefProgression(Transform):
         mask = buf[keys.BELIEF_MASK][i]
         belief = self.episodes[i].belief
         # merge branches sharing psi; order by belief, ties by text, so the order is a function of the belief
-        items = sorted(belief.formulas().items(), key=lambda t: (-t[1], str(t[0])))
+        # (the text, which costs a rendering of each formula, only where two weights tie)
+        items = sorted(belief.formulas().items(), key=lambda t: -t[1])
+        if any(a[1] == b[1] for a, b in zip(items, items[1:])):
+            items.sort(key=lambda t: (-t[1], str(t[0])))
         tok.zero_()
         par.fill_(-1)
         edg.zero_()
