@@ -7,7 +7,7 @@ graphs, then an ``index_add`` with the belief weights) with
 * ``per-slot loop``: the naive reference, one R-GCN call per filled slot.
 
 and times the deduplication itself: :func:`~laqbl_rl.models.unique_graphs` (rows grouped by a checked
-64-bit hash) against the row sort ``torch.unique(dim=0)`` it replaced, on the same filled rows.
+64-bit hash) against its ``by="sort"``, the row sort ``torch.unique(dim=0)`` it replaced, on the same rows.
 
 Default batch: 256 samples x K=8 slots x N=64 nodes, 1..8 filled slots per sample, formulas drawn
 from ~30 distinct ones (grid tasks of Sec. VI.B.1 and their progressions), as in one PPO minibatch.
@@ -81,14 +81,6 @@ def per_slot_loop(emb, tokens, parents, edge_types, weights, mask):
     return torch.stack(out)
 
 
-def unique_by_row_sort(tokens, parents, edge_types):
-    """The deduplication before the hash: the same packing, then ``torch.unique(dim=0)`` (a sort of the rows)."""
-    tok, par, et = tokens.long(), parents.long(), edge_types.long()
-    n = max(int((tok != 0).any(dim=0).sum()), 1)
-    packed = (tok[:, :n] << 24) | ((par[:, :n] + 1) << 8) | (et[:, :n] & 0xFF)
-    return torch.unique(packed, dim=0, return_inverse=True)
-
-
 def time_calls(fn, args, repeats: int) -> float:
     """Median seconds of one call over ``repeats`` rounds of 20 calls."""
     fn(*args)
@@ -143,8 +135,9 @@ def main() -> None:
         print(f"{name:<28}{t * 1e3:>12.1f}{t / t_dedup:>9.1f}x")
 
     rows = [t.reshape(-1, args.n)[batch[-1].reshape(-1)] for t in batch[:3]]
-    assert unique_graphs(*rows)[0].shape[0] == unique_by_row_sort(*rows)[0].shape[0]
-    t_hash, t_sort = time_calls(unique_graphs, rows, 7), time_calls(unique_by_row_sort, rows, 7)
+    assert unique_graphs(*rows)[0].shape[0] == unique_graphs(*rows, by="sort")[0].shape[0]
+    t_hash = time_calls(unique_graphs, rows, 7)
+    t_sort = time_calls(lambda *r: unique_graphs(*r, by="sort"), rows, 7)
     print(f"{'dedup: hash (unique_graphs)':<28}{t_hash * 1e3:>12.2f}   row sort torch.unique(dim=0) "
           f"{t_sort * 1e3:.2f} ms ({t_sort / t_hash:.1f}x)")
 

@@ -113,19 +113,17 @@ def test_unique_graphs_is_exact_when_every_row_hash_collides(monkeypatch):
     n = u_tok.shape[1]
     for full, uniq in zip(rows, (u_tok, u_par, u_et)):
         assert torch.equal(uniq[inverse], full[:, :n].long())
+    # what the collision falls back to is the row sort itself
+    for got, ref in zip((u_tok, u_par, u_et, inverse), unique_graphs(*rows, by="sort")):
+        assert torch.equal(got, ref)
+    with pytest.raises(ValueError, match="choose 'hash' or 'sort'"):
+        unique_graphs(*rows, by="set")
 
 
 def test_hash_dedup_gives_the_embedding_of_the_row_sort(emb, monkeypatch):
     """The unique rows come in the hashes' order instead of the sorted one: e_b is the same, to the bit, as with
     ``torch.unique(dim=0)`` (what the deduplication was before), its gradients to float rounding."""
     beliefs = fake_beliefs((64,), k=8, seed=3)
-
-    def by_row_sort(tokens, parents, edge_types):
-        tok, par, et = tokens.long(), parents.long(), edge_types.long()
-        n = max(int((tok != 0).any(dim=0).sum()), 1)
-        packed = (tok[:, :n] << 24) | ((par[:, :n] + 1) << 8) | (et[:, :n] & 0xFF)
-        uniq, inverse = torch.unique(packed, dim=0, return_inverse=True)
-        return uniq >> 24, ((uniq >> 8) & 0xFFFF) - 1, uniq & 0xFF, inverse
 
     def run():
         emb.zero_grad()
@@ -134,7 +132,7 @@ def test_hash_dedup_gives_the_embedding_of_the_row_sort(emb, monkeypatch):
         return out.detach(), [p.grad.clone() for p in emb.parameters()]
 
     hashed, hashed_grads = run()
-    monkeypatch.setattr(belief_embedding, "unique_graphs", by_row_sort)
+    monkeypatch.setattr(belief_embedding, "unique_graphs", lambda *rows: unique_graphs(*rows, by="sort"))
     sorted_, sorted_grads = run()
     assert torch.equal(hashed, sorted_)
     # the weight gradients sum over the nodes, which now come in another order: equal up to float rounding

@@ -34,31 +34,38 @@ def _row_hash_coefficients(n: int, device: torch.device) -> torch.Tensor:
 
 
 def unique_graphs(
-    tokens: torch.Tensor, parents: torch.Tensor, edge_types: torch.Tensor
+    tokens: torch.Tensor, parents: torch.Tensor, edge_types: torch.Tensor, by: str = "hash"
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Deduplicate ``[R, N]`` padded graphs (rows): returns ``(tokens [U, n], parents [U, n],
     edge_types [U, n], inverse [R])`` with ``row r == unique row inverse[r]``, all int64.
 
     The all-padding tail columns shared by every row are cut (``n <= N`` is the longest graph), and
-    each node's (token, parent, edge type) is packed into one int64. Rows are then grouped by a 64-bit
-    hash (a dot product with fixed odd multipliers, wrapping), a 1-D ``torch.unique`` that is ~10x
-    cheaper than ``torch.unique(dim=0)``'s row sort; the grouping is then checked exactly (every row
-    equals its group's representative) and, should two different rows ever share a hash, redone with
-    ``torch.unique(dim=0)``. So the result is exact either way; the order of the unique rows is the
-    hashes' (deterministic, not lexicographic).
+    each node's (token, parent, edge type) is packed into one int64. ``by="hash"`` (default) then groups
+    the rows by a 64-bit hash (a dot product with fixed odd multipliers, wrapping), a 1-D ``torch.unique``
+    that ``benchmarks/bench_models.py`` measured 3-6x cheaper than the row sort; the grouping is checked
+    exactly (every row equals its group's representative) and, should two different rows ever share a
+    hash, redone by the row sort. So the result is exact either way; the order of the unique rows is the
+    hashes' (deterministic, not lexicographic). ``by="sort"``: the row sort ``torch.unique(dim=0)`` alone
+    (the reference; unique rows in lexicographic order).
     """
+    if by not in ("hash", "sort"):
+        raise ValueError(f"by={by!r}: choose 'hash' or 'sort'")
     tok, par, et = tokens.long(), parents.long(), edge_types.long()
     n = max(int((tok != 0).any(dim=0).sum()), 1)  # nodes are a prefix of each row (pre-order)
     tok, par, et = tok[:, :n], par[:, :n], et[:, :n]
     # token < 2^15 (int16), parent + 1 in [0, 2^15], edge type in [0, 255]: disjoint bit fields.
     packed = (tok << 24) | ((par + 1) << 8) | (et & 0xFF)
-    row_hash = (packed * _row_hash_coefficients(n, packed.device)).sum(-1)
-    _, inverse = torch.unique(row_hash, return_inverse=True)
-    num_unique = int(inverse.max()) + 1 if inverse.numel() else 0
-    first = torch.zeros(num_unique, dtype=torch.long, device=packed.device)
-    first.scatter_(0, inverse, torch.arange(inverse.numel(), device=packed.device))  # one row per group
-    uniq = packed.index_select(0, first)
-    if not torch.equal(uniq.index_select(0, inverse), packed):  # a hash collision: the exact row sort
+    uniq = None
+    if by == "hash":
+        row_hash = (packed * _row_hash_coefficients(n, packed.device)).sum(-1)
+        _, inverse = torch.unique(row_hash, return_inverse=True)
+        num_unique = int(inverse.max()) + 1 if inverse.numel() else 0
+        first = torch.zeros(num_unique, dtype=torch.long, device=packed.device)
+        first.scatter_(0, inverse, torch.arange(inverse.numel(), device=packed.device))  # one row per group
+        uniq = packed.index_select(0, first)
+        if not torch.equal(uniq.index_select(0, inverse), packed):  # a hash collision: the exact row sort
+            uniq = None
+    if uniq is None:
         uniq, inverse = torch.unique(packed, dim=0, return_inverse=True)
     u_tok = uniq >> 24
     u_par = ((uniq >> 8) & 0xFFFF) - 1
