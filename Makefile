@@ -2,6 +2,8 @@
 PY      := .venv/bin/python
 STAMP   := .venv/.installed
 ARGS    ?=
+# pytest-xdist workers of `make test` (auto: one per CPU; 0: in this process, one test at a time)
+TEST_JOBS ?= auto
 
 .PHONY: setup test smoke lint bench train-grid reproduce-grid evaluate-grid clean
 setup: $(STAMP)
@@ -18,7 +20,7 @@ $(STAMP): pyproject.toml
 ## render: so `test` installs the Vulkan driver first (setup-pipe), like train-pipe, and Chromium for the
 ## inspection page's browser test (setup-inspect)
 test: setup-pipe setup-inspect
-	$(PY) -m pytest -q $(ARGS)
+	$(PY) -m pytest -q -n $(TEST_JOBS) $(ARGS)
 
 ## a few thousand frames of each method: losses finite, metrics logged, checkpoint written
 smoke: setup

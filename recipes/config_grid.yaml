@@ -66,6 +66,7 @@ optim:
 model:
   belief_confidence: false  # append max_psi b(psi) to the policies' features (beyond the paper)
   top_branch_feature: false  # append the heaviest branch's own embedding f(x_top) next to e_b (beyond the paper)
+  support_feature: false  # append f(mean of the support's root features): every branch at one weight (beyond the paper)
   uncertain_head: null  # a second actor head for decisions whose largest belief weight is below this (beyond the paper; needs belief_confidence)
 
 logger:

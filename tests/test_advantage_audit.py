@@ -135,3 +135,47 @@ def test_interference_measures_one_update_from_fresh_copies(tmp_path, lr):
     else:
         assert any(abs(d) > 1e-4 for d in deltas)
     assert all(torch.equal(before[k], v) for k, v in state["models"].items())
+
+
+@pytest.mark.parametrize("lr", [0.0, 1e-2])
+def test_gradient_check_one_ppo_update_reports_the_update_it_took(tmp_path, lr):
+    """--ppo-update: one trainer update from the checkpoint; its reported length is the distance the actors'
+    parameters moved (0 at lr 0), its cosine is with the given gradient, the two evaluated points are the
+    updated parameters and a gradient step of that same length, and the checkpoint state is left as it was."""
+    from types import SimpleNamespace
+
+    from laqbl_rl.training.build import build_models, make_env_for
+
+    gc = load_script("gradient_check")
+    cfg, state, td = _untrained_rollout(tmp_path, lr)
+    before = {k: v.clone() for k, v in state["models"].items()}
+    env = make_env_for(cfg, 8, 0, map_seed=0)
+    models = build_models(cfg, env)
+    env.close()
+    models.load_state_dict(state["models"])
+    grads = gc.policy_gradient(models, td)
+    norm = float(torch.sqrt(sum((g**2).sum() for g in grads)))
+    start = [p.detach().clone() for p in gc.actor_parameters(models)]
+    scored = []
+
+    def score(params):
+        scored.append([p.clone() for p in params])
+        return {"call": len(scored)}
+
+    a = SimpleNamespace(seed=5, update_envs=4, checkpoint=str(tmp_path / "none.pt"))
+    out = gc.one_ppo_update(a, state, start, grads, norm, score)
+    assert out["after_ppo_update"] == {"call": 1} and out["after_gradient_step_of_that_length"] == {"call": 2}
+    moved = float(torch.sqrt(sum(((y - x) ** 2).sum() for x, y in zip(start, scored[0]))))
+    along = float(torch.sqrt(sum(((y - x) ** 2).sum() for x, y in zip(start, scored[1]))))
+    u = out["ppo_update"]
+    assert u["frames"] == cfg.collector.frames_per_batch
+    assert u["length"] == pytest.approx(moved, rel=1e-5, abs=1e-9)
+    assert along == pytest.approx(moved, rel=1e-4, abs=1e-9)  # the gradient step is as long as the update
+    assert -1.0 <= u["cosine_with_gradient"] <= 1.0
+    if lr == 0.0:
+        assert u["length"] == 0.0 and u["cosine_with_gradient"] == 0.0
+    else:
+        assert u["length"] > 1e-3
+        dot = sum(((y - x) * g).sum() for x, y, g in zip(start, scored[0], grads))
+        assert u["cosine_with_gradient"] == pytest.approx(float(dot) / (moved * norm), rel=1e-4)
+    assert all(torch.equal(before[k], v) for k, v in state["models"].items())

@@ -387,14 +387,25 @@ def test_belief_confidence_feature_is_the_largest_filled_weight():
     assert all(p.module[0].module.belief_confidence for p in models.policies.values())
 
 
+def _assert_embedding_option_reaches_the_trunks(config_key: str, attribute: str) -> None:
+    """``model.<config_key>=true`` builds every policy's trunk with the embedding option ``attribute`` on,
+    32 features wider than the paper's."""
+    from laqbl_rl.models.actor_critic import StateBeliefEncoder
+    from laqbl_rl.training import from_dict
+    from laqbl_rl.training.build import build_models, make_env_for
+
+    cfg = from_dict({"env": {"num_envs": 2}, "model": {config_key: True}})
+    models = build_models(cfg, make_env_for(cfg, 2, 0))
+    trunks = [p.module[0].module for p in models.policies.values()]
+    assert trunks and all(isinstance(t, StateBeliefEncoder) and getattr(t.belief_embedding, attribute) for t in trunks)
+    assert all(t.out_features == t.state_encoder.out_features + 64 for t in trunks)
+
+
 def test_top_branch_feature_is_the_heaviest_filled_slots_own_embedding():
     """model.top_branch_feature: the embedding's output gains f(x_top), the readout of the heaviest filled
     slot's formula (masked slots ignored whatever they hold; ties: the first slot); its first half is Eq. 4's
     e_b unchanged; gradients reach the R-GCN through both halves; a sample without a filled slot gets f(0);
     the config key reaches the models and widens the trunk."""
-    from laqbl_rl.models.actor_critic import StateBeliefEncoder
-    from laqbl_rl.training import from_dict
-    from laqbl_rl.training.build import build_models, make_env_for
 
     torch.manual_seed(0)
     paper = BeliefLTLEmbedding(VOCAB)
@@ -419,8 +430,42 @@ def test_top_branch_feature_is_the_heaviest_filled_slots_own_embedding():
         torch.testing.assert_close(out[s, 32:], want, atol=1e-5, rtol=1e-5)
     out[:, 32:].sum().backward()
     assert top.gnn.conv.weight.grad is not None and top.gnn.conv.weight.grad.abs().sum() > 0
-    cfg = from_dict({"env": {"num_envs": 2}, "model": {"top_branch_feature": True}})
-    models = build_models(cfg, make_env_for(cfg, 2, 0))
-    trunks = [p.module[0].module for p in models.policies.values()]
-    assert all(isinstance(t, StateBeliefEncoder) and t.belief_embedding.top_branch for t in trunks)
-    assert all(t.out_features == t.state_encoder.out_features + 64 for t in trunks)
+    _assert_embedding_option_reaches_the_trunks("top_branch_feature", "top_branch")
+
+
+def test_support_feature_is_the_unweighted_mean_of_the_filled_slots():
+    """model.support_feature: the embedding's output gains f(mean x_psi), the readout of the unweighted mean of
+    the filled slots' root features (masked slots and the weights ignored: a 0.05 branch counts as a 0.95 one),
+    after e_b and f(x_top) when both options are on; a sample without a filled slot gets f(0); gradients reach
+    the R-GCN through it; the config key reaches the models and widens the trunk."""
+
+    torch.manual_seed(0)
+    paper = BeliefLTLEmbedding(VOCAB)
+    both = BeliefLTLEmbedding(VOCAB, top_branch=True, support_mean=True)
+    support = BeliefLTLEmbedding(VOCAB, support_mean=True)
+    both.load_state_dict(paper.state_dict())  # the options add no parameter
+    support.load_state_dict(paper.state_dict())
+    tokens, parents, edge_types, weights, mask = fake_beliefs((9,), k=5, seed=11)
+    weights = torch.where(mask, weights, torch.full_like(weights, 9.0))  # junk in masked slots
+    mask[2] = False  # no filled slot
+    out = support(tokens, parents, edge_types, weights, mask)
+    out_both = both(tokens, parents, edge_types, weights, mask)
+    assert support.out_features == 64 == out.shape[-1] and both.out_features == 96 == out_both.shape[-1]
+    e_b = paper(tokens, parents, edge_types, weights, mask)
+    torch.testing.assert_close(out[:, :32], e_b)
+    torch.testing.assert_close(out_both[:, :32], e_b)
+    torch.testing.assert_close(out_both[:, 64:], out[:, 32:])  # the mean comes after f(x_top)
+    for s in range(9):
+        filled = [j for j in range(5) if mask[s, j]]
+        if not filled:
+            torch.testing.assert_close(out[s, 32:], support.readout.bias)
+            continue
+        x = support.gnn(to_pyg_batch(tokens[s, filled], parents[s, filled], edge_types[s, filled]))
+        torch.testing.assert_close(out[s, 32:], support.readout(x.mean(0)), atol=1e-5, rtol=1e-5)
+    # the weights do not enter the mean: scaling them changes e_b only
+    scaled = support(tokens, parents, edge_types, weights * 0.1, mask)
+    torch.testing.assert_close(scaled[:, 32:], out[:, 32:])
+    assert not torch.allclose(scaled[:, :32], out[:, :32])
+    out[:, 32:].sum().backward()
+    assert support.gnn.conv.weight.grad is not None and support.gnn.conv.weight.grad.abs().sum() > 0
+    _assert_embedding_option_reaches_the_trunks("support_feature", "support_mean")

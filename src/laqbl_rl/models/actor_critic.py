@@ -127,6 +127,7 @@ def make_actor_critic(
     ltl2action_init: bool = True,
     belief_confidence: bool = False,
     top_branch_feature: bool = False,
+    support_feature: bool = False,
     uncertain_head: float | None = None,
     spec=None,
 ) -> ActorValueOperator:
@@ -149,6 +150,8 @@ def make_actor_critic(
             :class:`StateBeliefEncoder`).
         top_branch_feature: the belief embedding also outputs the heaviest branch's own embedding ``f(x_top)``
             (beyond the paper: :class:`~laqbl_rl.models.BeliefLTLEmbedding` ``top_branch``).
+        support_feature: the belief embedding also outputs ``f(mean x_psi)``, every branch of the support at
+            one weight (beyond the paper: :class:`~laqbl_rl.models.BeliefLTLEmbedding` ``support_mean``).
         uncertain_head: a second actor head for the decisions whose belief's largest weight is below this value
             (beyond the paper: :class:`~laqbl_rl.models.uncertain_head.ConfidenceGatedHead`); needs
             ``belief_confidence`` (the gate reads that feature). ``None``: one head, the paper's.
@@ -158,7 +161,7 @@ def make_actor_critic(
         raise ValueError("uncertain_head gates the actor head on the belief's largest weight, the trunk's "
                          "belief_confidence feature: pass belief_confidence=True too")
     embedding = BeliefLTLEmbedding(vocab_size, hidden=gnn_hidden, out=embedding_dim, layers=gnn_layers,
-                                   top_branch=top_branch_feature)
+                                   top_branch=top_branch_feature, support_mean=support_feature)
     trunk_net = StateBeliefEncoder(state_encoder_factory(), embedding, belief_confidence)
     actor_net = _mlp(trunk_net.out_features, actor_hidden, n_actions, nn.ReLU)
     critic_net = _mlp(trunk_net.out_features, critic_hidden, 1, nn.Tanh)

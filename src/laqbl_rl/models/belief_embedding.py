@@ -96,20 +96,30 @@ class BeliefLTLEmbedding(nn.Module):
     input. Eq. 4's ``e_b`` mixes the branches by weight, so two Expert readings of one task (0.95/0.05 and
     0.05/0.95) differ by 0.9 (f(x_1) - f(x_2)) in it, while ``f(x_top)`` names the branch to follow outright.
 
+    ``support_mean=True`` (beyond the paper) appends ``f(mean_psi x_psi)``, the readout of the *unweighted*
+    mean of the filled slots' root features (after ``f(x_top)`` when both are on). An episode ends when any
+    branch with positive belief is decided, however light it is, so a 0.05 branch that one query at its next
+    cell would complete is as much a hazard as the 0.95 one is a goal; in Eq. 4's ``e_b`` it weighs 0.05.
+    The mean shows every branch of the support at the same scale (``docs/reactivity_log.md``, "The light
+    branch ends the Expert episodes").
+
     Args:
         vocab_size: ``FormulaVocabulary.size``.
         hidden: R-GCN width (32).
         out: embedding width (32).
         layers: R-GCN rounds (8).
         top_branch: also output ``f(x_top)`` (above).
+        support_mean: also output ``f(mean x_psi)`` (above).
     """
 
-    def __init__(self, vocab_size: int, hidden: int = 32, out: int = 32, layers: int = 8, top_branch: bool = False):
+    def __init__(self, vocab_size: int, hidden: int = 32, out: int = 32, layers: int = 8, top_branch: bool = False,
+                 support_mean: bool = False):
         super().__init__()
         self.gnn = RGCNRootEncoder(vocab_size, hidden=hidden, layers=layers)
         self.readout = nn.Linear(hidden, out)
         self.top_branch = bool(top_branch)
-        self.out_features = int(out) * (2 if self.top_branch else 1)
+        self.support_mean = bool(support_mean)
+        self.out_features = int(out) * (1 + self.top_branch + self.support_mean)
 
     def root_features(
         self, tokens: torch.Tensor, parents: torch.Tensor, edge_types: torch.Tensor
@@ -125,7 +135,8 @@ class BeliefLTLEmbedding(nn.Module):
         weights: torch.Tensor,
         mask: torch.Tensor,
     ) -> torch.Tensor:
-        """Returns ``e_b``, float ``[*L, out]`` (``[*L, 2 * out]``: ``e_b`` then ``f(x_top)``, with ``top_branch``)."""
+        """Returns ``e_b``, float ``[*L, out]``; with ``top_branch`` and/or ``support_mean``, ``[*L, out * (1 +
+        top_branch + support_mean)]``: ``e_b``, then ``f(x_top)``, then ``f(mean x_psi)``."""
         if weights.dim() < 1 or mask.shape != weights.shape:
             raise ValueError(f"weights {tuple(weights.shape)} and mask {tuple(mask.shape)} must be [*L, K]")
         if tokens.dim() != weights.dim() + 1 or tokens.shape[:-1] != weights.shape:
@@ -138,7 +149,7 @@ class BeliefLTLEmbedding(nn.Module):
         slots = mask.reshape(-1).nonzero().squeeze(-1)  # flat (sample, slot) ids of the filled slots
         pooled = torch.zeros(num_samples, self.gnn.out_features, device=weights.device,
                              dtype=self.readout.weight.dtype)  # fmt: skip
-        top = pooled  # x_top per sample (0 where no slot is filled)
+        top = mean = pooled  # x_top and the unweighted mean per sample (0 where no slot is filled)
         if slots.numel() > 0:
             u_tok, u_par, u_et, inverse = unique_graphs(
                 tokens.reshape(-1, n)[slots], parents.reshape(-1, n)[slots], edge_types.reshape(-1, n)[slots]
@@ -153,7 +164,15 @@ class BeliefLTLEmbedding(nn.Module):
                 # the heaviest slot's flat id, found among the filled slots (nonzero() lists them in order)
                 at = torch.searchsorted(slots, has * k + heaviest.index_select(0, has))
                 top = top.index_add(0, has, x.index_select(0, inverse.index_select(0, at)))
-        e_b = self.readout(pooled)
+            if self.support_mean:
+                owner = torch.div(slots, k, rounding_mode="floor")
+                count = torch.zeros(num_samples, 1, device=x.device, dtype=x.dtype).index_add(
+                    0, owner, torch.ones(slots.numel(), 1, device=x.device, dtype=x.dtype))
+                mean = mean.index_add(0, owner, x.index_select(0, inverse)) / count.clamp(min=1.0)
+        parts = [self.readout(pooled)]
         if self.top_branch:
-            e_b = torch.cat([e_b, self.readout(top)], dim=-1)
+            parts.append(self.readout(top))
+        if self.support_mean:
+            parts.append(self.readout(mean))
+        e_b = torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
         return e_b.reshape(*lead, self.out_features)

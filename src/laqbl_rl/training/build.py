@@ -53,6 +53,7 @@ class AgentModels(nn.Module):
         nets = make_laqbl_policies(vocab, n_moves=NUM_MOVES, state=state, method=spec,
                                    belief_confidence=cfg.model.belief_confidence,
                                    top_branch_feature=cfg.model.top_branch_feature,
+                                   support_feature=cfg.model.support_feature,
                                    uncertain_head=cfg.model.uncertain_head)
         self.policies = nn.ModuleDict(nets.operators)
         self.phases = {key: phase for key, (phase, _n) in actors.items()}

@@ -123,6 +123,10 @@ class ModelConfig:
     #: also feed each policy the heaviest belief branch's own embedding f(x_top) next to e_b (beyond the paper:
     #: README, "The most likely branch's embedding"); false: the paper's e_b alone
     top_branch_feature: bool = False
+    #: also feed each policy f(mean of the support's root features): every branch with positive belief at one
+    #: weight, the light ones that a query can end the episode with included (beyond the paper: README,
+    #: "Every branch at one weight"); false: the paper's e_b alone
+    support_feature: bool = False
     #: a second actor head, in each policy, for the decisions whose belief's largest weight is below this value
     #: (e.g. 0.75: the states after a Beginner reading); beyond the paper (README, "Training"); needs
     #: model.belief_confidence=true. null: one head, the paper's
