@@ -2,7 +2,8 @@
 PY      := .venv/bin/python
 STAMP   := .venv/.installed
 ARGS    ?=
-# pytest-xdist workers of `make test` (auto: one per CPU; 0: in this process, one test at a time)
+# pytest-xdist workers of `make test` (auto: one per CPU; 0: in this process, one test at a time); worksteal:
+# an idle worker takes tests queued for a busy one (the rung-1 learning test alone runs ~4 min)
 TEST_JOBS ?= auto
 
 .PHONY: setup test smoke lint bench train-grid reproduce-grid evaluate-grid clean
@@ -20,7 +21,7 @@ $(STAMP): pyproject.toml
 ## render: so `test` installs the Vulkan driver first (setup-pipe), like train-pipe, and Chromium for the
 ## inspection page's browser test (setup-inspect)
 test: setup-pipe setup-inspect
-	$(PY) -m pytest -q -n $(TEST_JOBS) $(ARGS)
+	$(PY) -m pytest -q -n $(TEST_JOBS) --dist worksteal $(ARGS)
 
 ## a few thousand frames of each method: losses finite, metrics logged, checkpoint written
 smoke: setup
