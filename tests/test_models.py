@@ -406,7 +406,6 @@ def test_top_branch_feature_is_the_heaviest_filled_slots_own_embedding():
     slot's formula (masked slots ignored whatever they hold; ties: the first slot); its first half is Eq. 4's
     e_b unchanged; gradients reach the R-GCN through both halves; a sample without a filled slot gets f(0);
     the config key reaches the models and widens the trunk."""
-
     torch.manual_seed(0)
     paper = BeliefLTLEmbedding(VOCAB)
     top = BeliefLTLEmbedding(VOCAB, top_branch=True)
@@ -438,7 +437,6 @@ def test_support_feature_is_the_unweighted_mean_of_the_filled_slots():
     the filled slots' root features (masked slots and the weights ignored: a 0.05 branch counts as a 0.95 one),
     after e_b and f(x_top) when both options are on; a sample without a filled slot gets f(0); gradients reach
     the R-GCN through it; the config key reaches the models and widens the trunk."""
-
     torch.manual_seed(0)
     paper = BeliefLTLEmbedding(VOCAB)
     both = BeliefLTLEmbedding(VOCAB, top_branch=True, support_mean=True)

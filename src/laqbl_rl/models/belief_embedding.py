@@ -100,8 +100,8 @@ class BeliefLTLEmbedding(nn.Module):
     mean of the filled slots' root features (after ``f(x_top)`` when both are on). An episode ends when any
     branch with positive belief is decided, however light it is, so a 0.05 branch that one query at its next
     cell would complete is as much a hazard as the 0.95 one is a goal; in Eq. 4's ``e_b`` it weighs 0.05.
-    The mean shows every branch of the support at the same scale (``docs/reactivity_log.md``, "The light
-    branch ends the Expert episodes").
+    The mean shows every branch of the support at the same scale (``docs/reactivity_log.md``, "At the
+    plateau, and from it", where it is measured).
 
     Args:
         vocab_size: ``FormulaVocabulary.size``.
@@ -156,7 +156,9 @@ class BeliefLTLEmbedding(nn.Module):
             )
             x = self.root_features(u_tok, u_par, u_et)  # [U, hidden]: one pass per unique graph
             w = weights.reshape(-1)[slots].to(x.dtype).unsqueeze(-1)
-            pooled = pooled.index_add(0, torch.div(slots, k, rounding_mode="floor"), x.index_select(0, inverse) * w)
+            owner = torch.div(slots, k, rounding_mode="floor")  # the sample of each filled slot
+            x_slot = x.index_select(0, inverse)  # [filled slots, hidden]
+            pooled = pooled.index_add(0, owner, x_slot * w)
             if self.top_branch:
                 flat_mask = mask.reshape(num_samples, k)
                 heaviest = weights.reshape(num_samples, k).masked_fill(~flat_mask, float("-inf")).argmax(-1)
@@ -165,10 +167,8 @@ class BeliefLTLEmbedding(nn.Module):
                 at = torch.searchsorted(slots, has * k + heaviest.index_select(0, has))
                 top = top.index_add(0, has, x.index_select(0, inverse.index_select(0, at)))
             if self.support_mean:
-                owner = torch.div(slots, k, rounding_mode="floor")
-                count = torch.zeros(num_samples, 1, device=x.device, dtype=x.dtype).index_add(
-                    0, owner, torch.ones(slots.numel(), 1, device=x.device, dtype=x.dtype))
-                mean = mean.index_add(0, owner, x.index_select(0, inverse)) / count.clamp(min=1.0)
+                count = mask.reshape(num_samples, k).sum(-1, keepdim=True).to(x.dtype).clamp(min=1.0)
+                mean = mean.index_add(0, owner, x_slot) / count
         parts = [self.readout(pooled)]
         if self.top_branch:
             parts.append(self.readout(top))
