@@ -15,8 +15,8 @@ follows the branch the Expert reading favoured ends wrong in about 5% of these e
 rate); one that picks between the two branches at random, in about half. The estimate counts every
 wrong-branch end against the through episodes (a wrong end on the way to the other disjunct would be counted
 too), so it is an upper bound when through is rare. Runs trained since ``expert/wrong_after_through`` exists
-(``laqbl_rl.metrics``) log the measured share as ``train/expert/wrong_after_through``; this script is for the
-logs from before it. Prints one table per run.
+(``laqbl_rl.metrics``) log the measured share as ``train/expert/wrong_after_through``: its window mean is
+the last column (``-`` for the logs from before it). Prints one table per run.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from laqbl_rl.sweep.results import read_curve
 
 KEYS = {"wrong": "train/expert/wrong_branch", "ab": "train/expert/queried_ab",
         "through": "train/expert/through_after_ab"}
+MEASURED = "train/expert/wrong_after_through"
 
 
 def table(run: Path, window: int, every: int) -> list[tuple[int, dict[str, float]]]:
@@ -47,6 +48,9 @@ def table(run: Path, window: int, every: int) -> list[tuple[int, dict[str, float
         if len(means) == len(KEYS):
             denom = means["ab"] * means["through"]
             means["wrong_given_through"] = means["wrong"] / denom if denom > 0 else float("nan")
+            measured = [v for r in rows if end - window < r["frames"] <= end
+                        for v in [r.get(MEASURED)] if v is not None and v == v]  # NaN: no through episode
+            means["measured"] = sum(measured) / len(measured) if measured else None
             out.append((end, means))
     return out
 
@@ -66,10 +70,12 @@ def main(argv=None) -> int:
         except ValueError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
-        print(f"{run}\n| frames | wrong | ab | through | P(wrong given through) |\n| --- | --- | --- | --- | --- |")
+        print(f"{run}\n| frames | wrong | ab | through | P(wrong given through) | measured |\n"
+              "| --- | --- | --- | --- | --- | --- |")
         for end, m in rows:
+            measured = "-" if m["measured"] is None else f"{m['measured']:.2f}"
             print(f"| {end / 1e6:.1f}M | {m['wrong']:.3f} | {m['ab']:.3f} | {m['through']:.3f} | "
-                  f"{m['wrong_given_through']:.2f} |")
+                  f"{m['wrong_given_through']:.2f} | {measured} |")
     return 0
 
 

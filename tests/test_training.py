@@ -945,7 +945,8 @@ def test_agent_centric_is_a_grid_setting_kept_by_evaluation(tmp_path, tiny_check
 
 def test_wrong_given_through_script_hand_computed(tmp_path):
     """scripts/wrong_given_through.py: per window the means of the three Expert logs and wrong / (ab * through),
-    hand-computed on a fake run folder; a folder without logs exits 2 naming it."""
+    hand-computed on a fake run folder, and the measured share where the run logs it; a folder without logs
+    exits 2 naming it."""
     expert = tmp_path / "run" / "logs" / "scalars" / "train" / "expert"
     expert.mkdir(parents=True)
     logs = {"wrong_branch": [(50, 0.2), (100, 0.4), (150, 0.1)], "queried_ab": [(50, 1.0), (100, 0.5), (150, 0.8)],
@@ -956,7 +957,12 @@ def test_wrong_given_through_script_hand_computed(tmp_path):
     assert res.returncode == 0, res.stderr
     lines = [ln for ln in res.stdout.splitlines() if ln.startswith("| 0.0")]
     # window (0, 100]: wrong 0.3, ab 0.75, through 0.5 -> 0.3 / 0.375 = 0.80; (100, 200]: 0.1 / (0.8 * 0.25) = 0.50
-    assert lines == ["| 0.0M | 0.300 | 0.750 | 0.500 | 0.80 |", "| 0.0M | 0.100 | 0.800 | 0.250 | 0.50 |"]
+    assert lines == ["| 0.0M | 0.300 | 0.750 | 0.500 | 0.80 | - |", "| 0.0M | 0.100 | 0.800 | 0.250 | 0.50 | - |"]
+    # a run that logs the measured share: its window mean, NaN updates (no through episode) left out
+    (expert / "wrong_after_through.csv").write_text("50,0.6\n100,nan\n150,0.3\n")
+    res = _run([REPO / "scripts" / "wrong_given_through.py", tmp_path / "run", "--window", 100, "--every", 100])
+    lines = [ln for ln in res.stdout.splitlines() if ln.startswith("| 0.0")]
+    assert [ln.rsplit("|", 2)[1].strip() for ln in lines] == ["0.60", "0.30"]
     empty = _run([REPO / "scripts" / "wrong_given_through.py", tmp_path])
     assert empty.returncode == 2 and "no training logs" in empty.stderr and str(tmp_path) in empty.stderr
 
