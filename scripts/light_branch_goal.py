@@ -71,7 +71,9 @@ def count(checkpoint: str, episodes: int, seed: int, num_envs: int, p_expert: fl
     td = env.reset()
     with torch.no_grad():
         while min(done_per_env) < quota:
-            before = [ep.belief.branches()[0][0] for ep in progression.episodes]
+            # the formula before this step, where a first reading may come (branches() renders and sorts)
+            before = [ep.belief.branches()[0][0] if walking[i] is None and not read[i] else None
+                      for i, ep in enumerate(progression.episodes)]
             phase = td.get(keys.PHASE, None)
             moved = [True] * num_envs if phase is None else (phase.reshape(-1) == MOVE_PHASE).tolist()
             td, next_root = env.step_and_maybe_reset(policy(td))

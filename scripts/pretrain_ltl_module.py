@@ -59,18 +59,18 @@ def walk_formulas(task_sampler, propositions, tasks: int, random_step: float, rn
     out = []
     for _ in range(tasks):
         f = task_sampler(rng).formula
-        # the task and each of its one-proposition progressions (the branches an ab reading splits it into)
-        seen = [f] + [g for q, u in zip(propositions, useful(f, propositions)) if u
-                      for g in [progress(f, frozenset({q}))] if g is not TRUE]
+        # the task and each of its one-proposition progressions (the branches an ab reading splits it into);
+        # a dict keeps them distinct and in order
+        seen = dict.fromkeys([f] + [g for q, u in zip(propositions, useful(f, propositions)) if u
+                                    for g in [progress(f, frozenset({q}))] if g is not TRUE])
         for _step in range(max_steps):
             if f is TRUE or f is FALSE:
                 break
-            if f not in seen:
-                seen.append(f)
+            seen.setdefault(f)
             good = [p for p, u in zip(propositions, useful(f, propositions)) if u]
             p = rng.choice(propositions) if not good or rng.random() < random_step else rng.choice(good)
             f = progress(f, frozenset({p}))
-        out.append(seen)
+        out.append(list(seen))
     return out
 
 
