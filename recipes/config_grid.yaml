@@ -30,6 +30,7 @@ env:
   new_map_each_episode: false
   random_start: false  # grid: exploring starts (a random empty start cell), beyond the paper
   agent_centric: false  # grid: the map rolled so the agent is the centre pixel (LTL2Action's Letter-7x7-v3 view)
+  light_query_veto: 0.0  # beyond the paper, a diagnostic: void certain readings that complete only a branch below this belief (0: off)
 
 collector:
   frames_per_batch: 2048  # 16 envs x 128 steps

@@ -34,6 +34,7 @@ env:
   new_map_each_episode: false   # the pipe layout is fixed (true is rejected)
   random_start: false  # grid only
   agent_centric: false  # grid only
+  light_query_veto: 0.0  # beyond the paper, a diagnostic (docs/reactivity_log.md, "The loss is in one query"); 0: off
   render: live          # live: render the scene at every step (the arm moves to the cell); cache: the 24 cells
                         # x 2 gauge readings rendered once, then looked up -- exact, the scene is static
                         # (tests check cached == live), and about 50x faster on this CPU

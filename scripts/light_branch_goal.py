@@ -24,11 +24,11 @@ the method does when it steps onto the light branch's goal. One JSON line per ch
 
 from __future__ import annotations
 
-import argparse
 import json
 from collections import Counter
 
 import torch
+from _diagnostic_cli import diagnostic_parser, parse_diagnostic_args
 
 from laqbl_rl import keys
 from laqbl_rl.ltl import TRUE, progress
@@ -110,15 +110,7 @@ def count(checkpoint: str, episodes: int, seed: int, num_envs: int, p_expert: fl
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("checkpoints", nargs="+")
-    p.add_argument("--episodes", type=int, default=500)
-    p.add_argument("--seed", type=int, default=10000)
-    p.add_argument("--p-expert", type=float, default=1.0)
-    p.add_argument("--num-envs", type=int, default=16)
-    args = p.parse_args()
-    if args.episodes < 1 or args.num_envs < 1:
-        p.error("--episodes and --num-envs must be >= 1")
+    args = parse_diagnostic_args(diagnostic_parser(__doc__.split("\n\n")[0]))
     torch.set_num_threads(1)
     for c in args.checkpoints:
         print(json.dumps(count(c, args.episodes, args.seed, args.num_envs, args.p_expert)), flush=True)

@@ -19,11 +19,11 @@ Prints a JSON summary (counts, shares of all episodes, the mean weight of the co
 
 from __future__ import annotations
 
-import argparse
 import json
 from collections import Counter
 
 import torch
+from _diagnostic_cli import diagnostic_parser, parse_diagnostic_args
 
 from laqbl_rl import keys
 from laqbl_rl.ltl import TRUE, progress
@@ -32,16 +32,9 @@ from laqbl_rl.transforms import belief_transform_of
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--checkpoint", required=True)
-    p.add_argument("--episodes", type=int, default=500)
-    p.add_argument("--seed", type=int, default=10000)
-    p.add_argument("--p-expert", type=float, default=1.0)
-    p.add_argument("--num-envs", type=int, default=16)
+    p = diagnostic_parser(__doc__.split("\n\n")[0], many_checkpoints=False)
     p.add_argument("--examples", type=int, default=0)
-    args = p.parse_args()
-    if args.episodes < 1 or args.num_envs < 1:
-        p.error("--episodes and --num-envs must be >= 1")
+    args = parse_diagnostic_args(p)
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)  # the policy's action draws: the same command gives the same counts
     env, policy, _info = load_policy_for_eval(args.checkpoint, None, args.num_envs, args.seed, p_expert=args.p_expert)

@@ -1,9 +1,12 @@
 """Load a file of ``scripts/`` as a module (the scripts are not a package), for the tests of those scripts."""
 
 import importlib.util
+import sys
 from pathlib import Path
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+if str(SCRIPTS) not in sys.path:  # as when Python runs a script: its folder first, for scripts/_diagnostic_cli.py
+    sys.path.insert(0, str(SCRIPTS))
 
 
 def load_script(name: str):

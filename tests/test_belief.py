@@ -429,3 +429,34 @@ def test_episode_step_rejects_a_bare_string_of_truths():
     ep = EpisodeBelief(Task(parse("F a | F b")))
     with pytest.raises(TypeError, match="set of proposition names"):
         ep.step([(EMPTY, 1.0)], "ab")
+
+
+# -- the light-branch reading (env.light_query_veto, beyond the paper) ---------------------------------------
+_VETO_TASK = parse("F (a & F g) | F (b & F (c & F i)) | F (f & F j)")
+
+
+def _after_reading(favoured: str, other: str, w: float) -> Belief:
+    b = Belief(_VETO_TASK)
+    b.update([(frozenset({favoured}), w), (frozenset({other}), 1.0 - w)])
+    return b
+
+
+@pytest.mark.parametrize(("sigma", "favoured", "expected"), [
+    ({"g"}, "b", True),  # b favoured: g completes the light branch (F g) alone
+    ({"c"}, "b", False),  # the favoured branch's own step completes nothing
+    ({"f"}, "b", False),  # the other disjunct's first step: nothing completes
+    ({"g"}, "a", False),  # a favoured: g completes the heavy branch itself
+    (set(), "b", False),  # the null proposition reports nothing
+])
+def test_completes_light_branch_only_after_an_expert_reading(sigma, favoured, expected):
+    other = "a" if favoured == "b" else "b"
+    assert _after_reading(favoured, other, 0.95).completes_light_branch_only(frozenset(sigma), 0.5) is expected
+
+
+def test_completes_light_branch_only_spares_even_beliefs_single_branches_and_the_shared_goal():
+    assert _after_reading("b", "a", 0.5).completes_light_branch_only(frozenset({"g"}), 0.5) is False  # 0.5 is not < 0.5
+    assert _after_reading("b", "a", 0.95).completes_light_branch_only(frozenset({"g"}), 0.04) is False  # 0.05 >= 0.04
+    assert Belief(_VETO_TASK).completes_light_branch_only(frozenset({"g"}), 0.5) is False  # one branch
+    b = _after_reading("b", "a", 0.95)
+    b.update([(frozenset({"f"}), 1.0)])  # both branches keep F j, so j completes the heavy one too
+    assert b.completes_light_branch_only(frozenset({"j"}), 0.5) is False

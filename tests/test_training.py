@@ -406,6 +406,7 @@ def test_scripted_policies_expected_returns(behaviour, capsys):
     (["--policy", "scripted:avoid", "--depth", "6"], "depth 6"),
     (["--policy", "scripted:avoid", "--p-expert", "1.5"], "p_expert"),
     (["--policy", "scripted:avoid", "--episodes", "0"], "--episodes"),
+    (["--policy", "scripted:avoid", "--light-query-veto", "1.5"], "--light-query-veto is a belief weight in [0, 1]"),
     (["--episodes", "5"], "exactly one of --policy or --checkpoint"),
 ])
 def test_evaluate_bad_options_exit_2(args, message, capsys):
@@ -525,6 +526,8 @@ def test_training_checkpoint_is_plain_data(tiny_checkpoint):
     ({"env": {"bonus_start": -0.1, "bonus_anneal_frames": 10}},
      r"env\.bonus_start=-0\.1 .*needs env\.bonus_start >= 0"),
     ({"env": {"bonus_anneal_frames": 100}}, r"env\.bonus_anneal_frames=100 without env\.bonus_start"),
+    ({"env": {"light_query_veto": 1.5}}, r"env\.light_query_veto=1\.5: a belief weight in \[0, 1\]"),
+    ({"env": {"light_query_veto": -0.1}}, r"env\.light_query_veto=-0\.1: a belief weight in \[0, 1\]"),
 ])
 def test_config_out_of_range_values_raise_naming_the_key(data, message):
     with pytest.raises(ConfigError, match=message):

@@ -533,6 +533,35 @@ def test_completing_a_branch(target, reward, success, completed_u, truth_u):
     assert not nxt[keys.QUERY_FAILED].any()
 
 
+@pytest.mark.parametrize("veto", [0.0, 0.5])
+def test_light_query_veto_voids_the_reading_that_completes_the_light_branch_alone(veto):
+    env, drv, nxt = _query_at_ab(seed=1, light_query_veto=veto)
+    base, progression = env.base_env, env.transform[2]
+    o = nxt[keys.DETECTOR_OUTPUT][0]
+    light, heavy = ("a", "b") if float(o[0]) < float(o[1]) else ("b", "a")
+    follow = {"a": "c", "b": "d"}
+    before, truth_before = decoded(nxt), progression.episodes[0].truth
+    moves = path_to(base.event_map[0], base.agent_pos[0].tolist(), prop_cell(follow[light]))
+    nxt = walk(drv, moves, query_last=True)  # query on the 0.05 branch's goal
+    assert nxt[keys.QUERIED].all()  # the query was made (and counts)
+    if veto == 0.0:  # the paper's rule: a branch with positive belief completed, the episode ends
+        assert nxt[keys.DONE].all() and nxt[keys.COMPLETED_WEIGHT].item() == pytest.approx(0.05)
+        assert progression.vetoes == 0
+        return
+    assert not nxt[keys.DONE].any() and nxt[keys.REWARD].item() == 0.0
+    assert decoded(nxt) == before and progression.episodes[0].truth is truth_before  # nothing progressed
+    assert progression.vetoes == 1
+    moves = path_to(base.event_map[0], base.agent_pos[0].tolist(), prop_cell(follow[heavy]))
+    nxt = walk(drv, moves, query_last=True)  # the heavy branch's goal is not vetoed: the episode ends on it
+    assert nxt[keys.DONE].all() and nxt[keys.COMPLETED_WEIGHT].item() == pytest.approx(0.95)
+    assert progression.vetoes == 1
+
+
+def test_light_query_veto_is_checked():
+    with pytest.raises(ValueError, match="light_query_veto must be in"):
+        grid_env(1, light_query_veto=1.5)
+
+
 def test_bonus_schedule_sets_each_episodes_bonus_at_its_reset_and_pays_it():
     """env.bonus_start / bonus_anneal_frames: an episode reset after f frames pays annealed_bonus(f) (the transform
     counts B frames per step from frames_done); a completion of the uncertain disjunct pays 1 + that bonus."""

@@ -87,6 +87,17 @@ class Belief:
         """Some branch with positive belief is ``true`` or ``false``: the agent believes the task is decided."""
         return any(f is TRUE or f is FALSE for (f, _) in self.weights)
 
+    def completes_light_branch_only(self, sigma: frozenset, threshold: float) -> bool:
+        """Would progressing by ``sigma`` make a branch of belief below ``threshold`` ``true`` while the
+        heaviest branch does not become ``true``? (The reading that ends an episode with 0 after an Expert
+        reading: the light branch's goal; ``env.light_query_veto``, beyond the paper.)"""
+        if not sigma or len(self.weights) < 2:
+            return False
+        ranked = self.branches()
+        if progress(ranked[0][0], sigma) is TRUE:
+            return False
+        return any(w < threshold and progress(f, sigma) is TRUE for f, _u, w in ranked[1:])
+
     # -- updates -----------------------------------------------------------------------------------
     def update(self, evidence: Evidence) -> bool:
         """Eq. 2 with ``evidence`` = [(sigma^p, O(p)), ...] (O(p) > 0). Returns whether the belief changed."""

@@ -66,6 +66,12 @@ class EnvOptions:
     #: map view. Part of the policy's input, so an evaluation keeps the checkpoint's (a checkpoint without
     #: the key was trained with the fixed view: keep this default False or map old configs explicitly)
     agent_centric: bool = False
+    #: beyond the paper, a diagnostic scaffold (docs/reactivity_log.md, "The loss is in one query"): a certain
+    #: reading (one proposition at O = 1) that would make a belief branch of weight below this value true while
+    #: the heaviest branch stays open is void: neither the belief nor the truth progresses, as if the detector
+    #: had not been queried (the query still counts). 0: off, the paper's semantics (any completed branch ends
+    #: the episode). Part of the env: an evaluation keeps the checkpoint's value unless told otherwise
+    light_query_veto: float = 0.0
 
 
 @dataclass

@@ -142,6 +142,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--query-failure-prob", type=float, default=None)
     p.add_argument("--bonus", type=float, default=None)
     p.add_argument("--max-steps", type=int, default=None, help="episode length in env steps")
+    p.add_argument("--light-query-veto", type=float, default=None, metavar="W",
+                   help="beyond the paper, a diagnostic: void certain readings that would complete only a belief "
+                        "branch below W (0: off; default: the checkpoint's, else off)")
     p.add_argument("--render", default=None, choices=list(RENDER_MODES),
                    help="pipe env: render every step (live, the default) or look up the pre-rendered images")
     p.add_argument("--num-workers", type=int, default=None, help="pipe env, render=live: render processes")
@@ -172,7 +175,11 @@ def main(argv=None) -> int:
                                      p_high=args.p_high, p_low=args.p_low, query_failure_prob=args.query_failure_prob,
                                      bonus=args.bonus, max_steps=args.max_steps, map_seed=args.map_seed,
                                      render=args.render, num_workers=args.num_workers,
-                                     detector_checkpoint=args.detector_checkpoint).items() if v is not None}
+                                     detector_checkpoint=args.detector_checkpoint,
+                                     light_query_veto=args.light_query_veto).items() if v is not None}
+    if not 0.0 <= options.get("light_query_veto", 0.0) <= 1.0:
+        print("error: --light-query-veto is a belief weight in [0, 1] (0: off)", file=sys.stderr)
+        return 2
     if args.checkpoint is None and (args.env or "grid") != "pipe" and ("render" in options or "num_workers" in options):
         print("error: --render and --num-workers apply to --env pipe only", file=sys.stderr)
         return 2

@@ -55,7 +55,7 @@ def stack_transforms(base_env: EnvBase, method: str | MethodSpec, seed: int, opt
                                  max_support=options.max_support, max_nodes=options.max_nodes,
                                  most_likely=spec.most_likely, seed=seed * 7919 + 3,
                                  bonus_start=options.bonus_start, bonus_anneal_frames=options.bonus_anneal_frames,
-                                 frames_done=frames_done)
+                                 frames_done=frames_done, light_query_veto=options.light_query_veto)
     return TransformedEnv(base_env, Compose(detector_t, query_t, belief_t))
 
 

@@ -193,6 +193,9 @@ class TrainConfig:
             raise ConfigError(f"env.render={self.env.render!r}: choose live or cache")
         if self.env.name == "pipe" and self.env.new_map_each_episode:
             raise ConfigError("env.new_map_each_episode=true: the pipe env's layout is fixed")
+        if not 0.0 <= self.env.light_query_veto <= 1.0:
+            raise ConfigError(f"env.light_query_veto={self.env.light_query_veto}: a belief weight in [0, 1] "
+                              "(0: off, the paper's semantics; 0.5 voids readings that complete a branch below 0.5)")
         if self.env.name == "pipe" and self.env.random_start:
             raise ConfigError("env.random_start=true: the pipe env starts at its fixed start cell (grid only)")
         if self.env.name == "pipe" and self.env.agent_centric:

@@ -90,12 +90,17 @@ class BeliefProgression(Transform):
             ``max_formula_size()`` where it has one (the samplers of :mod:`laqbl_rl.ltl.samplers` do).
         most_likely: the LTL2Action baseline's most-likely progression instead of the belief.
         seed: seed of the task draws and of most-likely tie breaks.
+        light_query_veto: beyond the paper, a diagnostic scaffold (0: off, the paper's semantics): a certain
+            reading (one proposition at O = 1) that would make a branch of belief below this value ``true``
+            while the heaviest branch does not (:meth:`~laqbl_rl.belief.Belief.completes_light_branch_only`)
+            is void: the belief and the truth progress by the empty set, as if not queried. ``vetoes``
+            counts them. No effect with ``most_likely`` (one branch).
     """
 
     def __init__(self, propositions: Sequence[str], task_sampler: TaskSampler | None = None, bonus: float = 0.4,
                  max_support: int = DEFAULT_MAX_SUPPORT, max_nodes: int = 64, most_likely: bool = False,
                  seed: int | None = None, bonus_start: float | None = None, bonus_anneal_frames: int = 0,
-                 frames_done: int = 0):
+                 frames_done: int = 0, light_query_veto: float = 0.0):
         # every key it writes (the module docstring's table), as TorchRL transforms declare them
         super().__init__(in_keys=[keys.EVIDENCE, keys.LABELS],
                          out_keys=[keys.BELIEF_TOKENS, keys.BELIEF_PARENTS, keys.BELIEF_EDGE_TYPES, keys.BELIEF_WEIGHTS,
@@ -112,6 +117,10 @@ class BeliefProgression(Transform):
         self.bonus_start = None if bonus_start is None else float(bonus_start)
         self.bonus_anneal_frames = int(bonus_anneal_frames)
         self.frames = int(frames_done)
+        if not 0.0 <= light_query_veto <= 1.0:
+            raise ValueError(f"light_query_veto must be in [0, 1] (a belief weight; 0: off), got {light_query_veto}")
+        self.light_query_veto = float(light_query_veto)
+        self.vetoes = 0  #: readings voided by light_query_veto so far
         self.most_likely = bool(most_likely)
         self.slots = 1 if most_likely else int(max_support)
         self.max_support = int(max_support)
@@ -228,6 +237,10 @@ class BeliefProgression(Transform):
                 ev = [(sigma[c], o) for c, o in enumerate(ev_rows[j]) if o > 0.0]
                 truth = frozenset(props[c] for c, t in enumerate(truth_rows[j]) if t)
                 ep = self.episodes[i]
+                if (self.light_query_veto > 0.0 and len(ev) == 1 and ev[0][0] is not EMPTY and ev[0][1] >= 1.0
+                        and ep.belief.completes_light_branch_only(ev[0][0], self.light_query_veto)):
+                    ev, truth = [(EMPTY, 1.0)], EMPTY
+                    self.vetoes += 1
                 out = ep.step(ev, truth, self.rng)
                 if out.changed:
                     self._encode_row(i)
