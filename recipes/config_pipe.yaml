@@ -77,6 +77,7 @@ model:
   top_branch_feature: false  # append the heaviest branch's own embedding f(x_top) next to e_b (beyond the paper)
   support_feature: false  # append f(mean of the support's root features): every branch at one weight (beyond the paper)
   uncertain_head: null  # a second actor head for decisions whose largest belief weight is below this (beyond the paper; needs belief_confidence)
+  privileged_critic: false  # the critics also read the hidden truth psi_truth (asymmetric actor-critic; beyond the paper)
 
 logger:
   backend: csv          # csv | tensorboard | none

@@ -467,3 +467,60 @@ def test_support_feature_is_the_unweighted_mean_of_the_filled_slots():
     out[:, 32:].sum().backward()
     assert support.gnn.conv.weight.grad is not None and support.gnn.conv.weight.grad.abs().sum() > 0
     _assert_embedding_option_reaches_the_trunks("support_feature", "support_mean")
+
+
+def test_privileged_critic_reads_the_truth_and_the_actor_does_not():
+    """model.privileged_critic: the embedding's f(x_truth) is the readout of the marked slot's own root feature
+    (f(0) where none is marked), from the same pass as e_b; in an ActorValueOperator the actor's logits do not
+    depend on truth_slot while the value does; the critic's features are the actor's followed by f(x_truth);
+    gradients of the value reach the shared R-GCN; the config key reaches both policies of a built model."""
+    from laqbl_rl.models import make_actor_critic
+    from laqbl_rl.models.actor_critic import critic_features_key, features_key
+    from laqbl_rl.training import from_dict
+    from laqbl_rl.training.build import build_models, make_env_for
+
+    torch.manual_seed(0)
+    emb = BeliefLTLEmbedding(VOCAB)
+    tokens, parents, edge_types, weights, mask = fake_beliefs((7,), k=4, seed=5)
+    truth = torch.zeros_like(mask)
+    for s in range(7):
+        filled = mask[s].nonzero().squeeze(-1)
+        if s != 3 and filled.numel():  # sample 3: no slot marked
+            truth[s, filled[-1]] = True  # the lightest filled slot: not the one top_branch would pick
+    e_b, e_truth = emb.forward_with_truth(tokens, parents, edge_types, weights, mask, truth)
+    torch.testing.assert_close(e_b, emb(tokens, parents, edge_types, weights, mask))
+    for s in range(7):
+        if not truth[s].any():
+            torch.testing.assert_close(e_truth[s], emb.readout.bias)
+            continue
+        j = int(truth[s].nonzero())
+        want = emb.readout(emb.gnn(to_pyg_batch(tokens[s, j][None], parents[s, j][None], edge_types[s, j][None])))[0]
+        torch.testing.assert_close(e_truth[s], want, atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match="truth_slot"):
+        emb.forward_with_truth(tokens, parents, edge_types, weights, mask, truth[:, :2])
+
+    policy = make_actor_critic(GridCNN, VOCAB, 4, keys.ACTION, privileged_critic=True)
+    td = fake_td((7,), k=4, seed=5)
+    td.set(keys.TRUTH_SLOT, truth)
+    other = td.clone()
+    other.set(keys.TRUTH_SLOT, torch.roll(truth, 1, dims=-1) & other.get(keys.BELIEF_MASK))
+    a, b = policy.get_policy_operator()(td.clone()), policy.get_policy_operator()(other.clone())
+    torch.testing.assert_close(a.get(f"{keys.ACTION}_logits"), b.get(f"{keys.ACTION}_logits"))
+    va, vb = policy.get_value_operator()(td.clone()), policy.get_value_operator()(other.clone())
+    assert not torch.allclose(va.get(f"{keys.ACTION}_value"), vb.get(f"{keys.ACTION}_value"))
+    feats, critic = va.get(features_key(keys.ACTION)), va.get(critic_features_key(keys.ACTION))
+    trunk = policy.module[0].module
+    assert critic.shape[-1] == trunk.critic_out_features == trunk.out_features + 32 == feats.shape[-1] + 32
+    torch.testing.assert_close(critic[:, : feats.shape[-1]], feats)
+    va.get(f"{keys.ACTION}_value").sum().backward()
+    assert trunk.belief_embedding.gnn.conv.weight.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="truth_slot"):
+        trunk(*[td.get(k) for k in (keys.OBSERVATION, keys.BELIEF_TOKENS, keys.BELIEF_PARENTS,
+                                    keys.BELIEF_EDGE_TYPES, keys.BELIEF_WEIGHTS, keys.BELIEF_MASK)])
+
+    cfg = from_dict({"env": {"num_envs": 2}, "model": {"privileged_critic": True}})
+    models = build_models(cfg, make_env_for(cfg, 2, 0))
+    trunks = [p.module[0] for p in models.policies.values()]
+    assert len(trunks) == 2 and all(keys.TRUTH_SLOT in t.in_keys and t.module.privileged for t in trunks)
+    plain = build_models(from_dict({"env": {"num_envs": 2}}), make_env_for(cfg, 2, 0))
+    assert all(keys.TRUTH_SLOT not in p.module[0].in_keys for p in plain.policies.values())

@@ -674,14 +674,18 @@ def test_ppo_loss_without_advantages_is_an_error(tmp_path):
         ln.loss(ln.trunk(td.reshape(-1)))
 
 
-def test_advantages_from_the_critic_on_own_steps_equal_those_from_every_step(tmp_path):
+@pytest.mark.parametrize("privileged", [False, True])
+def test_advantages_from_the_critic_on_own_steps_equal_those_from_every_step(tmp_path, privileged):
     """trainer._advantages runs each critic only on its actor's own steps (the others' values are never
     read by decision_point_gae): the advantages and targets on the actor's decisions are those of the
-    critic run on the whole batch, and the minibatch entries are enough for the PPO loss."""
+    critic run on the whole batch, and the minibatch entries are enough for the PPO loss. With
+    model.privileged_critic the minibatch carries truth_slot, which the critic reads."""
+    from laqbl_rl import keys
     from laqbl_rl.training import trainer as tm
     from laqbl_rl.training.advantage import decision_point_gae
 
-    cfg = from_dict({"env": {"num_envs": 4}, "logger": {"log_dir": str(tmp_path)}})
+    cfg = from_dict({"env": {"num_envs": 4}, "logger": {"log_dir": str(tmp_path)},
+                     "model": {"privileged_critic": privileged}})
     env = tm.make_env_for(cfg, 4, 0, map_seed=0)
     models = tm.build_models(cfg, env)
     with torch.no_grad():  # as a collector does
@@ -702,6 +706,7 @@ def test_advantages_from_the_critic_on_own_steps_equal_those_from_every_step(tmp
         torch.testing.assert_close(batch.get(f"{ln.key}_value_target").squeeze(-1)[mask], target[mask])
         data = batch.select(*tm._minibatch_keys(ln))[mask]
         assert "next" not in data.keys() or set(data.get("next").keys()) <= {"reward", "done", "terminated"}
+        assert (keys.TRUTH_SLOT in data.keys()) is privileged
         terms = ln.loss(ln.trunk(data[:16]))
         assert torch.isfinite(terms["loss_objective"]) and torch.isfinite(terms["loss_critic"])
 
@@ -900,6 +905,36 @@ def test_init_from_warm_starts_a_new_run_and_refuses_other_models(tmp_path, tiny
     resumed = torch.load(tmp_path / "warm" / "checkpoint.pt", map_location="cpu", weights_only=False)
     assert resumed["frames"] == 3072
     assert all(torch.equal(resumed["models"][k], src["models"][k]) for k in src["models"])
+
+
+def test_init_from_a_plain_critic_starts_a_privileged_one_at_the_checkpoints_values(tmp_path, tiny_checkpoint):
+    """model.privileged_critic from a checkpoint without it (init_from): every weight is the checkpoint's,
+    each critic's first layer gains zero columns for f(x_truth) (so its values start as the checkpoint's);
+    the other way round is refused before the run folder exists; evaluation runs the privileged checkpoint."""
+    src = torch.load(tiny_checkpoint, map_location="cpu", weights_only=False)
+    base = {**TINY, "optim": {"lr": 0.0}, "init_from": str(tiny_checkpoint), "model": {"privileged_critic": True},
+            "logger": {**TINY["logger"], "log_dir": str(tmp_path), "exp_name": "priv"}}
+    train(from_dict(base))
+    got = torch.load(tmp_path / "priv" / "checkpoint.pt", map_location="cpu", weights_only=False)["models"]
+    assert got.keys() == src["models"].keys()
+    widened = [k for k in got if got[k].shape != src["models"][k].shape]
+    assert sorted(widened) == [f"policies.{a}.module.2.module.0.weight" for a in ("action", "query")]
+    for k in got:
+        old = src["models"][k]
+        if k in widened:
+            assert got[k].shape == (old.shape[0], old.shape[1] + 32)
+            assert torch.equal(got[k][:, : old.shape[1]], old) and not got[k][:, old.shape[1]:].any()
+        else:
+            assert torch.equal(got[k], old)
+    back = {**TINY, "init_from": str(tmp_path / "priv" / "checkpoint.pt"),
+            "logger": {**TINY["logger"], "log_dir": str(tmp_path), "exp_name": "back"}}
+    with pytest.raises(ConfigError, match="model.privileged_critic: checkpoint True, this run False"):
+        train(from_dict(back))
+    assert not (tmp_path / "back").exists()
+    res = _run(["-m", "laqbl_rl.evaluate", "--checkpoint", tmp_path / "priv" / "checkpoint.pt",
+                "--episodes", 4, "--num-envs", 4, "--seed", 10000, "--json"])
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout.strip().splitlines()[-1])["episodes"] == 4
 
 
 def test_evaluate_seeds_the_policy_draws_and_restores_the_callers_generator():

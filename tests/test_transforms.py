@@ -499,6 +499,35 @@ def test_belief_after_query_on_ab_cell(seed):
     assert not nxt[keys.DONE].any() and nxt[keys.REWARD].item() == 0.0
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_truth_slot_marks_the_slot_that_holds_the_hidden_truth(seed):
+    """truth_slot (privileged, for a critic): phi's slot before any query; after the ab reading the slot of
+    prog(truth, phi), which is the heavy slot or the light one as the detector was right or wrong."""
+    env, _drv, nxt = _query_at_ab(seed=seed)
+    truth = env.transform[2].episodes[0].truth
+    slots = [f for f, _ in decoded(nxt)]
+    marked = nxt[keys.TRUTH_SLOT][0]
+    assert marked.dtype == torch.bool and int(marked.sum()) == 1
+    assert slots[int(marked.nonzero())] is truth
+    assert not (marked & ~nxt[keys.BELIEF_MASK][0]).any()
+    assert env.observation_spec[keys.TRUTH_SLOT].shape == nxt[keys.BELIEF_MASK].shape
+    fresh = env.reset()
+    assert fresh[keys.TRUTH_SLOT][0].tolist()[:1] == [True] and int(fresh[keys.TRUTH_SLOT][0].sum()) == 1
+
+
+def test_truth_slot_is_empty_when_the_single_most_likely_branch_is_not_the_truth():
+    """LTL2Action's one branch: truth_slot marks it while it is the truth, nothing once a wrong most-likely
+    reading has taken it off the truth."""
+    seen = set()
+    for seed in range(12):
+        env, _drv, nxt = _query_at_ab(seed=seed, method="ltl2action", p_expert=0.0)  # Beginner: 0.5 / 0.5, a coin
+        truth = env.transform[2].episodes[0].truth
+        (formula, _w), = decoded(nxt)
+        assert bool(nxt[keys.TRUTH_SLOT][0, 0]) is (formula is truth)
+        seen.add(formula is truth)
+    assert seen == {True, False}
+
+
 @pytest.mark.parametrize(
     "target, reward, success, completed_u, truth_u",
     [

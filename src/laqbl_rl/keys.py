@@ -33,6 +33,9 @@ BELIEF_PARENTS = "belief_parents"  #: int16 [B,K,N]: parent node index (-1 for r
 BELIEF_EDGE_TYPES = "belief_edge_types"  #: int8 [B,K,N]: type of the edge to the parent (arg/arg1/arg2)
 BELIEF_WEIGHTS = "belief_weights"  #: float32 [B,K]: b(psi) of each support formula (0 on padding)
 BELIEF_MASK = "belief_mask"  #: bool [B,K]: which of the K slots hold a formula
+#: bool [B,K]: the slot that holds psi_truth (at most one; none where the support lacks it). Privileged: the
+#: hidden truth, for a critic during training only (``model.privileged_critic``); no actor may read it
+TRUTH_SLOT = "truth_slot"
 SUCCESS = "success"  #: bool [B]: the episode ended with psi_truth = true
 COMPLETED_UNCERTAIN = "completed_uncertain"  #: bool [B]: ended by a belief branch completing the uncertain disjunct
 TRUTH_UNCERTAIN = "truth_uncertain"  #: bool [B]: the truth completed the uncertain disjunct (r~ paid)

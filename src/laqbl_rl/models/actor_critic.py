@@ -32,7 +32,8 @@ from .encoders import GridCNN, ImageCNN
 from .uncertain_head import ConfidenceGatedHead
 
 __all__ = [
-    "BELIEF_KEYS", "LAQBLPolicies", "StateBeliefEncoder", "collection_actor", "features_key", "ltl2action_init_",
+    "BELIEF_KEYS", "LAQBLPolicies", "StateBeliefEncoder", "collection_actor", "critic_features_key", "features_key",
+    "ltl2action_init_",
     "make_actor_critic", "make_laqbl_policies", "make_state_encoder", "value_operator",
 ]  # fmt: skip
 
@@ -71,23 +72,42 @@ class StateBeliefEncoder(nn.Module):
     ``max_psi b(psi)`` (1 before any branching, 0.95 after an Expert reading, 0.5 after a Beginner's). Eq. 4's
     ``e_b`` is affine in ``b``, so the 0.5/0.5 belief's ``e_b`` is the midpoint of the two 0.95/0.05 ones: a
     head must bend to tell "unsure" from both "sure" readings; this feature makes it linear.
+
+    ``privileged=True`` (beyond the paper; ``model.privileged_critic``): a seventh argument, ``truth_slot``
+    (``keys.TRUTH_SLOT``, the hidden truth's slot), and two outputs: the features above (``out_features``,
+    for the actor) and ``critic_features`` = those features followed by ``f(x_truth)``, the readout of the
+    truth's own root feature (``critic_out_features``), for the critic alone. The actor's features do not
+    depend on ``truth_slot`` (tested), so the policy never sees the truth; the critic's value, a baseline
+    and bootstrap target of the training only, does.
     """
 
     def __init__(self, state_encoder: nn.Module, belief_embedding: BeliefLTLEmbedding,
-                 belief_confidence: bool = False):
+                 belief_confidence: bool = False, privileged: bool = False):
         super().__init__()
         self.state_encoder = state_encoder
         self.belief_embedding = belief_embedding
         self.belief_confidence = bool(belief_confidence)
+        self.privileged = bool(privileged)
         self.out_features = (int(state_encoder.out_features) + belief_embedding.out_features
                              + int(self.belief_confidence))
+        self.critic_out_features = self.out_features + (belief_embedding.readout.out_features if privileged else 0)
 
-    def forward(self, observation, tokens, parents, edge_types, weights, mask) -> torch.Tensor:
-        e_b = self.belief_embedding(tokens, parents, edge_types, weights, mask)
+    def forward(self, observation, tokens, parents, edge_types, weights, mask, truth_slot=None):
+        if self.privileged:
+            if truth_slot is None:
+                raise ValueError("this trunk has a privileged critic (model.privileged_critic=true): it reads "
+                                 f"{keys.TRUTH_SLOT!r}, which BeliefProgression writes; pass it")
+            e_b, e_truth = self.belief_embedding.forward_with_truth(tokens, parents, edge_types, weights, mask,
+                                                                    truth_slot)
+        else:
+            e_b = self.belief_embedding(tokens, parents, edge_types, weights, mask)
         parts = [self.state_encoder(observation), e_b]
         if self.belief_confidence:
             parts.append(weights.masked_fill(~mask, 0.0).amax(dim=-1, keepdim=True).to(e_b.dtype))
-        return torch.cat(parts, dim=-1)
+        features = torch.cat(parts, dim=-1)
+        if self.privileged:
+            return features, torch.cat([features, e_truth.to(features.dtype)], dim=-1)
+        return features
 
 
 def _mlp(in_features: int, hidden: Sequence[int], out_features: int, activation: type[nn.Module]):
@@ -112,6 +132,11 @@ def features_key(action_key: str) -> str:
     return f"{action_key}_features"
 
 
+def critic_features_key(action_key: str) -> str:
+    """Where a trunk with a privileged critic writes the critic's features (``"action_critic_features"``)."""
+    return f"{action_key}_critic_features"
+
+
 def make_actor_critic(
     state_encoder_factory: Callable[[], nn.Module],
     vocab_size: int,
@@ -129,6 +154,7 @@ def make_actor_critic(
     top_branch_feature: bool = False,
     support_feature: bool = False,
     uncertain_head: float | None = None,
+    privileged_critic: bool = False,
     spec=None,
 ) -> ActorValueOperator:
     """One policy ``pi(a | s, e_b)`` and its value function on one trunk, as TorchRL's
@@ -155,6 +181,10 @@ def make_actor_critic(
         uncertain_head: a second actor head for the decisions whose belief's largest weight is below this value
             (beyond the paper: :class:`~laqbl_rl.models.uncertain_head.ConfidenceGatedHead`); needs
             ``belief_confidence`` (the gate reads that feature). ``None``: one head, the paper's.
+        privileged_critic: the critic head also reads ``f(x_truth)``, the hidden truth's embedding (beyond the
+            paper: asymmetric actor-critic; :class:`StateBeliefEncoder` ``privileged``): the trunk reads
+            ``keys.TRUTH_SLOT`` too and writes ``f"{action_key}_critic_features"``, which only the critic head
+            reads; the actor head reads ``f"{action_key}_features"`` as before.
         spec: optional action spec for the ``ProbabilisticActor``.
     """
     if uncertain_head is not None and not belief_confidence:
@@ -162,9 +192,9 @@ def make_actor_critic(
                          "belief_confidence feature: pass belief_confidence=True too")
     embedding = BeliefLTLEmbedding(vocab_size, hidden=gnn_hidden, out=embedding_dim, layers=gnn_layers,
                                    top_branch=top_branch_feature, support_mean=support_feature)
-    trunk_net = StateBeliefEncoder(state_encoder_factory(), embedding, belief_confidence)
+    trunk_net = StateBeliefEncoder(state_encoder_factory(), embedding, belief_confidence, privileged_critic)
     actor_net = _mlp(trunk_net.out_features, actor_hidden, n_actions, nn.ReLU)
-    critic_net = _mlp(trunk_net.out_features, critic_hidden, 1, nn.Tanh)
+    critic_net = _mlp(trunk_net.critic_out_features, critic_hidden, 1, nn.Tanh)
     if ltl2action_init:
         for m in (trunk_net, actor_net, critic_net):
             ltl2action_init_(m)
@@ -172,7 +202,9 @@ def make_actor_critic(
         actor_net = ConfidenceGatedHead(actor_net, uncertain_head)
     feats = features_key(action_key)
     logits_key = f"{action_key}_logits"
-    trunk = TensorDictModule(trunk_net, in_keys=[observation_key, *BELIEF_KEYS], out_keys=[feats])
+    critic_feats = critic_features_key(action_key) if privileged_critic else feats
+    in_keys = [observation_key, *BELIEF_KEYS, *([keys.TRUTH_SLOT] if privileged_critic else [])]
+    trunk = TensorDictModule(trunk_net, in_keys=in_keys, out_keys=list(dict.fromkeys([feats, critic_feats])))
     actor_head = ProbabilisticActor(
         TensorDictModule(actor_net, in_keys=[feats], out_keys=[logits_key]),
         in_keys={"logits": logits_key},
@@ -181,7 +213,7 @@ def make_actor_critic(
         return_log_prob=True,
         spec=spec,
     )
-    critic_head = ValueOperator(critic_net, in_keys=[feats], out_keys=[f"{action_key}_value"])
+    critic_head = ValueOperator(critic_net, in_keys=[critic_feats], out_keys=[f"{action_key}_value"])
     return ActorValueOperator(trunk, actor_head, critic_head)
 
 

@@ -137,6 +137,19 @@ class BeliefLTLEmbedding(nn.Module):
     ) -> torch.Tensor:
         """Returns ``e_b``, float ``[*L, out]``; with ``top_branch`` and/or ``support_mean``, ``[*L, out * (1 +
         top_branch + support_mean)]``: ``e_b``, then ``f(x_top)``, then ``f(mean x_psi)``."""
+        return self._embed(tokens, parents, edge_types, weights, mask, None)[0]
+
+    def forward_with_truth(self, tokens, parents, edge_types, weights, mask, truth_slot
+                           ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(forward(...), f(x_truth))``: also the readout of the root feature of the slot that ``truth_slot``
+        (bool ``[*L, K]``, ``keys.TRUTH_SLOT``) marks, ``[*L, out]`` (``f(0)`` where it marks none), from the
+        same R-GCN pass. For a privileged critic (``model.privileged_critic``): no actor may read it."""
+        if truth_slot.shape != weights.shape:
+            raise ValueError(f"truth_slot {tuple(truth_slot.shape)} must be [*L, K] like weights "
+                             f"{tuple(weights.shape)}")
+        return self._embed(tokens, parents, edge_types, weights, mask, truth_slot)
+
+    def _embed(self, tokens, parents, edge_types, weights, mask, truth_slot):
         if weights.dim() < 1 or mask.shape != weights.shape:
             raise ValueError(f"weights {tuple(weights.shape)} and mask {tuple(mask.shape)} must be [*L, K]")
         if tokens.dim() != weights.dim() + 1 or tokens.shape[:-1] != weights.shape:
@@ -149,7 +162,7 @@ class BeliefLTLEmbedding(nn.Module):
         slots = mask.reshape(-1).nonzero().squeeze(-1)  # flat (sample, slot) ids of the filled slots
         pooled = torch.zeros(num_samples, self.gnn.out_features, device=weights.device,
                              dtype=self.readout.weight.dtype)  # fmt: skip
-        top = mean = pooled  # x_top and the unweighted mean per sample (0 where no slot is filled)
+        top = mean = truth = pooled  # x_top, the unweighted mean, x_truth per sample (0 where none)
         if slots.numel() > 0:
             u_tok, u_par, u_et, inverse = unique_graphs(
                 tokens.reshape(-1, n)[slots], parents.reshape(-1, n)[slots], edge_types.reshape(-1, n)[slots]
@@ -169,10 +182,14 @@ class BeliefLTLEmbedding(nn.Module):
             if self.support_mean:
                 count = mask.reshape(num_samples, k).sum(-1, keepdim=True).to(x.dtype).clamp(min=1.0)
                 mean = mean.index_add(0, owner, x_slot) / count
+            if truth_slot is not None:
+                marked = truth_slot.reshape(-1)[slots].to(x.dtype).unsqueeze(-1)
+                truth = truth.index_add(0, owner, x_slot * marked)
         parts = [self.readout(pooled)]
         if self.top_branch:
             parts.append(self.readout(top))
         if self.support_mean:
             parts.append(self.readout(mean))
         e_b = torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
-        return e_b.reshape(*lead, self.out_features)
+        e_truth = None if truth_slot is None else self.readout(truth).reshape(*lead, self.readout.out_features)
+        return e_b.reshape(*lead, self.out_features), e_truth

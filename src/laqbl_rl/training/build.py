@@ -54,7 +54,8 @@ class AgentModels(nn.Module):
                                    belief_confidence=cfg.model.belief_confidence,
                                    top_branch_feature=cfg.model.top_branch_feature,
                                    support_feature=cfg.model.support_feature,
-                                   uncertain_head=cfg.model.uncertain_head)
+                                   uncertain_head=cfg.model.uncertain_head,
+                                   privileged_critic=cfg.model.privileged_critic)
         self.policies = nn.ModuleDict(nets.operators)
         self.phases = {key: phase for key, (phase, _n) in actors.items()}
         if len(actors) > 1:

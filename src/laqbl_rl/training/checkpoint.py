@@ -39,6 +39,7 @@ __all__ = [
     "rng_state",
     "save_checkpoint",
     "set_rng_state",
+    "widen_critic_inputs",
 ]
 
 FORMAT = "laqbl_rl-checkpoint-v1"
@@ -123,6 +124,25 @@ TRAINING_ONLY = {"random_start": False, "bonus_start": None, "bonus_anneal_frame
                  "bonus_gate_window": EnvConfig.bonus_gate_window}
 EVAL_SETTINGS = tuple(f.name for f in fields(EnvConfig)
                       if f.name not in ("name", "num_envs", "render", "num_workers", *TRAINING_ONLY))
+
+
+def widen_critic_inputs(models, saved: dict) -> dict:
+    """``saved`` (a checkpoint's ``models`` state dict) with each critic's first-layer weight zero-padded on
+    the right where ``models``' critic reads more features (a checkpoint without ``model.privileged_critic``
+    warm-starting a run with it: the extra inputs are ``f(x_truth)``, appended after the actor's features,
+    so the padded critic computes exactly the checkpoint's values at the start). Other entries as saved."""
+    out = dict(saved)
+    names = {id(m): n for n, m in models.named_modules()}
+    for op in getattr(models, "policies", {}).values():
+        first = op.get_value_head().module[0]
+        key = f"{names[id(first)]}.weight"
+        old = out.get(key)
+        if old is None or old.dim() != 2 or old.shape == first.weight.shape:
+            continue
+        if old.shape[0] != first.weight.shape[0] or old.shape[1] > first.weight.shape[1]:
+            continue  # not a widening: load_models reports the mismatch
+        out[key] = torch.cat([old, old.new_zeros(old.shape[0], first.weight.shape[1] - old.shape[1])], dim=1)
+    return out
 
 
 def load_models(models, state: dict, path) -> None:

@@ -131,6 +131,10 @@ class ModelConfig:
     #: (e.g. 0.75: the states after a Beginner reading); beyond the paper (README, "Training"); needs
     #: model.belief_confidence=true. null: one head, the paper's
     uncertain_head: float | None = None
+    #: each critic also reads f(x_truth), the embedding of the hidden psi_truth (keys.TRUTH_SLOT), which only
+    #: the training may know (the reward already depends on it): an asymmetric actor-critic, beyond the paper
+    #: (README, "A critic that knows the truth"). The actors never read it; evaluation does not need it
+    privileged_critic: bool = False
 
 
 @dataclass

@@ -12,6 +12,10 @@ key                        shape / dtype       meaning
 ``belief_edge_types``      [B,K,N] int8
 ``belief_weights``         [B,K] float32       b(psi) per slot, 0 on empty slots; sums to 1
 ``belief_mask``            [B,K] bool          which slots hold a formula
+``truth_slot``             [B,K] bool          the slot holding psi_truth (at most one True; none where
+                                               the support lacks it: the K cap, or LTL2Action's single
+                                               branch after a wrong most-likely reading). Privileged
+                                               (the hidden truth): for a critic in training only
 ``reward``                 [B,1] float32       R_b + r~ on the terminating step (added to the base's)
 ``terminated``, ``done``   [B,1] bool          OR-ed with the belief being decided
 ``success``                [B] bool            the episode ended with psi_truth = true
@@ -104,8 +108,8 @@ class BeliefProgression(Transform):
         # every key it writes (the module docstring's table), as TorchRL transforms declare them
         super().__init__(in_keys=[keys.EVIDENCE, keys.LABELS],
                          out_keys=[keys.BELIEF_TOKENS, keys.BELIEF_PARENTS, keys.BELIEF_EDGE_TYPES, keys.BELIEF_WEIGHTS,
-                                   keys.BELIEF_MASK, keys.PRUNED_MASS, *_BOOL_OUT, keys.COMPLETED_WEIGHT,
-                                   keys.REWARD, keys.TERMINATED, keys.DONE])
+                                   keys.BELIEF_MASK, keys.TRUTH_SLOT, keys.PRUNED_MASS, *_BOOL_OUT,
+                                   keys.COMPLETED_WEIGHT, keys.REWARD, keys.TERMINATED, keys.DONE])
         if max_support < 1:
             raise ValueError(f"max_support (K) must be >= 1, got {max_support}")
         self.propositions = tuple(propositions)
@@ -151,10 +155,31 @@ class BeliefProgression(Transform):
             keys.BELIEF_EDGE_TYPES: torch.zeros(b, k, n, dtype=torch.int8),
             keys.BELIEF_WEIGHTS: torch.zeros(b, k),
             keys.BELIEF_MASK: torch.zeros(b, k, dtype=torch.bool),
+            keys.TRUTH_SLOT: torch.zeros(b, k, dtype=torch.bool),
         }
         self._pruned = torch.zeros(b)
         self.episodes = [None] * b  # type: ignore[list-item]
         self._stable = [False] * b
+        self._slot_formulas: list[list] = [[] for _ in range(b)]  # per env: the formula of each filled slot
+
+    def _slot_order(self, belief) -> list:
+        """``[(psi, b(psi))]`` in slot order: branches sharing psi merged, by decreasing belief, ties by text
+        (the text, which costs a rendering of each formula, only where two weights tie), at most K."""
+        items = sorted(belief.formulas().items(), key=lambda t: -t[1])
+        if any(a[1] == b[1] for a, b in zip(items, items[1:])):
+            items.sort(key=lambda t: (-t[1], str(t[0])))
+        return items[: self.slots]
+
+    def _mark_truth(self, i: int) -> None:
+        """Write env i's ``truth_slot`` row: which filled slot holds psi_truth (the truth progresses on
+        queried steps even where the belief does not change, so this runs after every step of env i)."""
+        row = self._belief_buffers[keys.TRUTH_SLOT][i]
+        row.zero_()
+        truth = self.episodes[i].truth
+        for s, f in enumerate(self._slot_formulas[i]):
+            if f is truth:  # interned formulas: equality is identity
+                row[s] = True
+                break
 
     def _encode_row(self, i: int) -> None:
         """Write env i's belief into the buffers (slots sorted by decreasing belief)."""
@@ -163,21 +188,20 @@ class BeliefProgression(Transform):
         weights = buf[keys.BELIEF_WEIGHTS][i]
         mask = buf[keys.BELIEF_MASK][i]
         belief = self.episodes[i].belief
-        # merge branches sharing psi; order by belief, ties by text, so the order is a function of the belief
-        # (the text, which costs a rendering of each formula, only where two weights tie)
-        items = sorted(belief.formulas().items(), key=lambda t: -t[1])
-        if any(a[1] == b[1] for a, b in zip(items, items[1:])):
-            items.sort(key=lambda t: (-t[1], str(t[0])))
+        # the order is a function of the belief (_slot_order)
+        items = self._slot_order(belief)
+        self._slot_formulas[i] = [f for f, _w in items]
         tok.zero_()
         par.fill_(-1)
         edg.zero_()
         weights.zero_()
         mask.zero_()
-        for s, (f, w) in enumerate(items[: self.slots]):
+        for s, (f, w) in enumerate(items):
             self.encoder.encode_into(f, tok[s], par[s], edg[s])
             weights[s] = w
             mask[s] = True
         self._pruned[i] = belief.pruned_mass
+        self._mark_truth(i)
 
     def _write(self, td) -> None:
         # the belief is kept on the CPU (Python-side state); its tensors go out on the data's device
@@ -244,6 +268,8 @@ class BeliefProgression(Transform):
                 out = ep.step(ev, truth, self.rng)
                 if out.changed:
                     self._encode_row(i)
+                else:  # the truth can move on while the belief does not (e.g. a null reading of an event)
+                    self._mark_truth(i)
                 # a null step that changed nothing: skip this env on null steps until evidence arrives
                 stable[i] = (len(ev) == 1 and ev[0][0] is EMPTY and not out.changed and not truth
                              and progress(ep.truth, EMPTY) is ep.truth
@@ -307,6 +333,7 @@ class BeliefProgression(Transform):
         observation_spec[keys.BELIEF_EDGE_TYPES] = Bounded(0, 3, shape=(*shape, k, n), dtype=torch.int8)
         observation_spec[keys.BELIEF_WEIGHTS] = Bounded(0.0, 1.0, shape=(*shape, k), dtype=torch.float32)
         observation_spec[keys.BELIEF_MASK] = Binary(n=None, shape=(*shape, k), dtype=torch.bool)
+        observation_spec[keys.TRUTH_SLOT] = Binary(n=None, shape=(*shape, k), dtype=torch.bool)
         observation_spec[keys.PRUNED_MASS] = Bounded(0.0, 1.0, shape=shape, dtype=torch.float32)
         observation_spec[keys.COMPLETED_WEIGHT] = Bounded(0.0, 1.0, shape=shape, dtype=torch.float32)
         for key in _BOOL_OUT:
@@ -329,3 +356,11 @@ class BeliefProgression(Transform):
         self._belief_buffers = {k: v.clone() for k, v in state["buffers"].items()}
         if state["pruned"] is not None:
             self._pruned = state["pruned"].clone()
+        self._slot_formulas = [[] if e is None else [f for f, _w in self._slot_order(e.belief)]
+                               for e in self.episodes]
+        if keys.TRUTH_SLOT not in self._belief_buffers and keys.BELIEF_MASK in self._belief_buffers:
+            # a state saved before truth_slot existed: rebuild it from the episodes
+            self._belief_buffers[keys.TRUTH_SLOT] = torch.zeros_like(self._belief_buffers[keys.BELIEF_MASK])
+        for i, e in enumerate(self.episodes):
+            if e is not None and keys.TRUTH_SLOT in self._belief_buffers:
+                self._mark_truth(i)
