@@ -27,6 +27,14 @@ passes of minibatches) on ``--sample`` of its decisions drawn from Expert episod
 episodes only, or from both; ``interference`` reports, per training group and probe kind, the mean change of
 the log-probability of that move over ``R`` such updates (each on another draw).
 
+``--truth-probe`` (a checkpoint with ``model.privileged_critic``): does its critic use the truth? At every move
+after each reading (``first_only``: the first move alone), the action critic's value with the episode's
+``truth_slot`` (``v_truth``) and with the mark moved to the other of the belief's two heaviest slots
+(``v_swapped``), per detector kind, and the mean and mean absolute value of V(truth on the heaviest slot) -
+V(truth on the second) (``v_heavy_minus_light``, ``abs_diff``). At the first move of an agent that picks a
+branch at random they should be near 0 whatever the critic knows (the outcome does not depend on which branch
+is true); on the way to a branch's goal, a critic that uses the truth tells the two apart (``abs_diff`` > 0).
+
     .venv/bin/python scripts/advantage_audit.py --checkpoint runs/bc/fig3b_ours_seed0_reactive_critic.pt \
         env.num_envs=64 --steps 1024
 """
@@ -189,6 +197,49 @@ def interference(cfg, state, path, td, repeats: int, sample: int, seed: int) -> 
     return out
 
 
+def truth_probe(models, td) -> dict:
+    """``--truth-probe`` (module docstring): the action critic's values with the truth's slot as it was and moved."""
+    critic = models.policies[keys.ACTION].get_value_operator()
+    value_key = f"{keys.ACTION}_value"
+    phase = td.get(keys.PHASE)
+    kind = td.get("next").get(keys.DETECTOR_KIND)
+    every: dict = defaultdict(list)
+    for i, _start, read, end in episodes_with_reading(td):
+        last = td.shape[1] - 1 if end is None else end
+        moves = [u for u in range(read + 1, last + 1) if phase[i, u] == MOVE_PHASE]
+        every[KINDS.get(int(kind[i, read]), "other")] += [(i, u) for u in moves]
+    out = {}
+    groups = {**{f"{k}/first_only": v for k, v in first_moves_after_reading(td).items()}, **every}
+    for k, steps in sorted(groups.items()):
+        if not steps:
+            continue
+        rows = td[torch.tensor([i for i, _ in steps]), torch.tensor([s for _, s in steps])].clone()
+        w = rows.get(keys.BELIEF_WEIGHTS).masked_fill(~rows.get(keys.BELIEF_MASK), -1.0)
+        two = w.topk(2, dim=-1).indices  # [N, 2]: the heaviest slot, then the second
+        keep = (w.gather(-1, two) > 0).all(-1)  # two filled slots
+        rows, two = rows[keep], two[keep]
+        if rows.shape[0] == 0:
+            continue
+        marks = rows.get(keys.TRUTH_SLOT)
+        on_heavy = marks.gather(-1, two[:, :1]).squeeze(-1)
+
+        def value(slot):
+            r = rows.clone()
+            r.set(keys.TRUTH_SLOT, torch.nn.functional.one_hot(slot, marks.shape[-1]).bool())
+            with torch.no_grad():
+                return critic(r).get(value_key).reshape(-1)
+
+        v_heavy, v_light = value(two[:, 0]), value(two[:, 1])
+        with torch.no_grad():
+            v_truth = critic(rows.clone()).get(value_key).reshape(-1)
+        v_swapped = torch.where(on_heavy, v_light, v_heavy)
+        out[k] = {"n": int(rows.shape[0]), "truth_on_heaviest": float(on_heavy.float().mean()),
+                  "v_truth": float(v_truth.mean()), "v_swapped": float(v_swapped.mean()),
+                  "v_heavy_minus_light": float((v_heavy - v_light).mean()),
+                  "abs_diff": float((v_heavy - v_light).abs().mean())}
+    return out
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", required=True)
@@ -197,6 +248,8 @@ def main(argv=None) -> None:
     p.add_argument("--interference", type=int, default=0, metavar="R",
                    help="also measure how one update on each detector's episodes moves the choice (R repeats)")
     p.add_argument("--sample", type=int, default=1024, help="decisions per --interference update (one batch's)")
+    p.add_argument("--truth-probe", action="store_true",
+                   help="a model.privileged_critic checkpoint: its critic's values with the truth moved (docstring)")
     p.add_argument("overrides", nargs="*", help="config overrides (key=value) on the checkpoint's config")
     a = p.parse_args(argv)
     state = load_checkpoint(a.checkpoint)
@@ -216,6 +269,11 @@ def main(argv=None) -> None:
     env.close()
     out = {"checkpoint": a.checkpoint, "frames": state.get("frames"), "steps": a.steps,
            "num_envs": cfg.env.num_envs, **audit(td)}
+    if a.truth_probe:
+        if not cfg.model.privileged_critic:
+            p.error(f"--truth-probe needs a checkpoint trained with model.privileged_critic=true; {a.checkpoint} "
+                    "was not (its critic does not read the truth)")
+        out["truth_probe"] = truth_probe(models, td)
     if a.interference:
         out["interference"] = interference(cfg, state, a.checkpoint, td, a.interference, a.sample, a.seed)
     print(json.dumps(out))

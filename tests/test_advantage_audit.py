@@ -101,7 +101,7 @@ def test_the_interference_probes_are_the_first_moves_after_each_reading():
     assert dict(probes) == {"beginner": [(0, 4)], "expert": [(0, 10)]}
 
 
-def _untrained_rollout(tmp_path, lr: float):
+def _untrained_rollout(tmp_path, lr: float, privileged: bool = False, models_out: list | None = None):
     """An untrained `ours` on the Fig. 5 task (one map), its checkpoint state and a rollout with advantages."""
     from laqbl_rl.training import from_dict
     from laqbl_rl.training.build import build_models, make_env_for
@@ -109,10 +109,12 @@ def _untrained_rollout(tmp_path, lr: float):
 
     cfg = from_dict({"env": {"num_envs": 8, "task_sampler": "fig5", "query_failure_prob": 0.0},
                      "collector": {"frames_per_batch": 8 * 64}, "optim": {"lr": lr},
-                     "logger": {"log_dir": str(tmp_path)}})
+                     "model": {"privileged_critic": privileged}, "logger": {"log_dir": str(tmp_path)}})
     torch.manual_seed(0)
     env = make_env_for(cfg, 8, 0, map_seed=0)
     models = build_models(cfg, env)
+    if models_out is not None:
+        models_out.append(models)
     td = _script().rollout_advantages(cfg, models, env, 256)
     env.close()
     return cfg, {"models": models.state_dict(), "config": to_dict(cfg)}, td
@@ -179,3 +181,27 @@ def test_gradient_check_one_ppo_update_reports_the_update_it_took(tmp_path, lr):
         dot = sum(((y - x) * g).sum() for x, y, g in zip(start, scored[0], grads))
         assert u["cosine_with_gradient"] == pytest.approx(float(dot) / (moved * norm), rel=1e-4)
     assert all(torch.equal(before[k], v) for k, v in state["models"].items())
+
+
+def test_truth_probe_measures_how_much_the_privileged_critic_reads_the_truth(tmp_path):
+    """--truth-probe: per detector kind (all moves after the reading, and the first alone) the action critic's
+    values with the truth's slot as it was and moved between the two heaviest slots; an untrained privileged
+    critic depends on it (abs_diff > 0); with its weights on f(x_truth) zeroed it cannot (every difference 0)."""
+    made = []
+    _cfg, _state, td = _untrained_rollout(tmp_path, 0.0, privileged=True, models_out=made)
+    models = made[0]
+    out = _script().truth_probe(models, td)
+    kinds = [k for k in out if "/" not in k]
+    assert kinds and all(f"{k}/first_only" in out for k in kinds)
+    for g in out.values():
+        assert g["n"] > 0 and 0.0 <= g["truth_on_heaviest"] <= 1.0
+        assert g["abs_diff"] >= abs(g["v_heavy_minus_light"])
+    assert any(g["abs_diff"] > 1e-4 for g in out.values())
+    first = models.policies["action"].get_value_head().module[0]
+    trunk = models.policies["action"].module[0].module
+    with torch.no_grad():
+        first.weight[:, trunk.out_features:] = 0.0  # the critic no longer sees f(x_truth)
+    blind = _script().truth_probe(models, td)
+    assert set(blind) == set(out)
+    for g in blind.values():
+        assert g["abs_diff"] < 1e-6 and abs(g["v_truth"] - g["v_swapped"]) < 1e-6
