@@ -197,6 +197,14 @@ def interference(cfg, state, path, td, repeats: int, sample: int, seed: int) -> 
     return out
 
 
+def _value_with_truth_at(critic, rows, slot, value_key) -> torch.Tensor:
+    """The critic's values [N] on ``rows`` with ``truth_slot`` marking ``slot`` [N] alone."""
+    r = rows.clone()
+    r.set(keys.TRUTH_SLOT, torch.nn.functional.one_hot(slot, r.get(keys.TRUTH_SLOT).shape[-1]).bool())
+    with torch.no_grad():
+        return critic(r).get(value_key).reshape(-1)
+
+
 def truth_probe(models, td) -> dict:
     """``--truth-probe`` (module docstring): the action critic's values with the truth's slot as it was and moved."""
     critic = models.policies[keys.ACTION].get_value_operator()
@@ -223,13 +231,7 @@ def truth_probe(models, td) -> dict:
         marks = rows.get(keys.TRUTH_SLOT)
         on_heavy = marks.gather(-1, two[:, :1]).squeeze(-1)
 
-        def value(slot):
-            r = rows.clone()
-            r.set(keys.TRUTH_SLOT, torch.nn.functional.one_hot(slot, marks.shape[-1]).bool())
-            with torch.no_grad():
-                return critic(r).get(value_key).reshape(-1)
-
-        v_heavy, v_light = value(two[:, 0]), value(two[:, 1])
+        v_heavy, v_light = (_value_with_truth_at(critic, rows, slot, value_key) for slot in (two[:, 0], two[:, 1]))
         with torch.no_grad():
             v_truth = critic(rows.clone()).get(value_key).reshape(-1)
         v_swapped = torch.where(on_heavy, v_light, v_heavy)
