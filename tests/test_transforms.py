@@ -787,6 +787,19 @@ def test_state_dict_round_trip_in_memory():
     _check_continues_identically(d1, d2)
 
 
+def test_state_dict_saved_before_truth_slot_existed_rebuilds_it():
+    """A BeliefProgression state without the truth_slot buffer (written before the key existed) loads: the
+    marks are rebuilt from the episodes, equal to the source's, and the env continues identically."""
+    (env1, d1), (env2, d2) = _played_pair()
+    state = env1.transform.state_dict()
+    extra = next(k for k in state if k.endswith("_extra_state") and "buffers" in state[k])
+    saved = state[extra]["buffers"].pop(keys.TRUTH_SLOT)
+    assert saved.any()  # there was something to rebuild
+    env2.transform.load_state_dict(state)
+    torch.testing.assert_close(env2.transform[2]._belief_buffers[keys.TRUTH_SLOT], saved)
+    _check_continues_identically(d1, d2)
+
+
 def test_load_state_dict_does_not_alias_the_source():
     """As with nn.Module buffers, loading copies: the source env running on must not change the target."""
     env1, env2 = make_grid_env(4, "ours", seed=11), make_grid_env(4, "ours", seed=11)

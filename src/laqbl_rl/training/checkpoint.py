@@ -133,7 +133,7 @@ def widen_critic_inputs(models, saved: dict) -> dict:
     so the padded critic computes exactly the checkpoint's values at the start). Other entries as saved."""
     out = dict(saved)
     names = {id(m): n for n, m in models.named_modules()}
-    for op in getattr(models, "policies", {}).values():
+    for op in models.policies.values():
         first = op.get_value_head().module[0]
         key = f"{names[id(first)]}.weight"
         old = out.get(key)

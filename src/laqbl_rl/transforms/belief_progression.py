@@ -160,7 +160,6 @@ class BeliefProgression(Transform):
         self._pruned = torch.zeros(b)
         self.episodes = [None] * b  # type: ignore[list-item]
         self._stable = [False] * b
-        self._slot_formulas: list[list] = [[] for _ in range(b)]  # per env: the formula of each filled slot
 
     def _slot_order(self, belief) -> list:
         """``[(psi, b(psi))]`` in slot order: branches sharing psi merged, by decreasing belief, ties by text
@@ -170,13 +169,15 @@ class BeliefProgression(Transform):
             items.sort(key=lambda t: (-t[1], str(t[0])))
         return items[: self.slots]
 
-    def _mark_truth(self, i: int) -> None:
-        """Write env i's ``truth_slot`` row: which filled slot holds psi_truth (the truth progresses on
-        queried steps even where the belief does not change, so this runs after every step of env i)."""
+    def _mark_truth(self, i: int, formulas: list | None = None) -> None:
+        """Write env i's ``truth_slot`` row: which filled slot holds psi_truth. ``formulas``: the slots' formulas
+        in slot order (default: from the belief, :meth:`_slot_order`)."""
+        if formulas is None:
+            formulas = [f for f, _w in self._slot_order(self.episodes[i].belief)]
         row = self._belief_buffers[keys.TRUTH_SLOT][i]
         row.zero_()
         truth = self.episodes[i].truth
-        for s, f in enumerate(self._slot_formulas[i]):
+        for s, f in enumerate(formulas):
             if f is truth:  # interned formulas: equality is identity
                 row[s] = True
                 break
@@ -190,7 +191,6 @@ class BeliefProgression(Transform):
         belief = self.episodes[i].belief
         # the order is a function of the belief (_slot_order)
         items = self._slot_order(belief)
-        self._slot_formulas[i] = [f for f, _w in items]
         tok.zero_()
         par.fill_(-1)
         edg.zero_()
@@ -201,7 +201,7 @@ class BeliefProgression(Transform):
             weights[s] = w
             mask[s] = True
         self._pruned[i] = belief.pruned_mass
-        self._mark_truth(i)
+        self._mark_truth(i, [f for f, _w in items])
 
     def _write(self, td) -> None:
         # the belief is kept on the CPU (Python-side state); its tensors go out on the data's device
@@ -265,10 +265,11 @@ class BeliefProgression(Transform):
                         and ep.belief.completes_light_branch_only(ev[0][0], self.light_query_veto)):
                     ev, truth = [(EMPTY, 1.0)], EMPTY
                     self.vetoes += 1
+                truth_before = ep.truth
                 out = ep.step(ev, truth, self.rng)
                 if out.changed:
                     self._encode_row(i)
-                else:  # the truth can move on while the belief does not (e.g. a null reading of an event)
+                elif ep.truth is not truth_before:  # the truth moved on, the belief not (a null reading of an event)
                     self._mark_truth(i)
                 # a null step that changed nothing: skip this env on null steps until evidence arrives
                 stable[i] = (len(ev) == 1 and ev[0][0] is EMPTY and not out.changed and not truth
@@ -356,11 +357,9 @@ class BeliefProgression(Transform):
         self._belief_buffers = {k: v.clone() for k, v in state["buffers"].items()}
         if state["pruned"] is not None:
             self._pruned = state["pruned"].clone()
-        self._slot_formulas = [[] if e is None else [f for f, _w in self._slot_order(e.belief)]
-                               for e in self.episodes]
         if keys.TRUTH_SLOT not in self._belief_buffers and keys.BELIEF_MASK in self._belief_buffers:
             # a state saved before truth_slot existed: rebuild it from the episodes
             self._belief_buffers[keys.TRUTH_SLOT] = torch.zeros_like(self._belief_buffers[keys.BELIEF_MASK])
-        for i, e in enumerate(self.episodes):
-            if e is not None and keys.TRUTH_SLOT in self._belief_buffers:
-                self._mark_truth(i)
+            for i, e in enumerate(self.episodes):
+                if e is not None:
+                    self._mark_truth(i)
