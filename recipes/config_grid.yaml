@@ -29,6 +29,7 @@ env:
   max_nodes: 64         # N
   new_map_each_episode: false
   random_start: false  # grid: exploring starts (a random empty start cell), beyond the paper
+  near_uncertain_start: 0.0  # grid: P(an episode starts beside an ab cell), a training aid beyond the paper
   agent_centric: false  # grid: the map rolled so the agent is the centre pixel (LTL2Action's Letter-7x7-v3 view)
   light_query_veto: 0.0  # beyond the paper, a diagnostic: void certain readings that complete only a branch below this belief (0: off)
 
@@ -36,6 +37,8 @@ collector:
   frames_per_batch: 2048  # 16 envs x 128 steps
   total_frames: 20000000  # LTL2Action's letter-grid budget
   async_collection: true  # collect in a worker process while the update runs (both cores; <= 1 update of lag)
+  guided_switch_prob: 0.0  # beyond the paper: the share of Beginner-read episodes whose first moves after the reading a script makes
+  guided_switch_max_moves: 6  # (left out of the action loss; needs async_collection=false): README "Guided switches"
 
 loss:
   gamma: 0.99            # per own decision of each actor (discount); LTL2Action 0.94 (README, "The objective check")

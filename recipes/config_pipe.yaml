@@ -33,6 +33,7 @@ env:
   max_nodes: 64         # N
   new_map_each_episode: false   # the pipe layout is fixed (true is rejected)
   random_start: false  # grid only
+  near_uncertain_start: 0.0  # grid only
   agent_centric: false  # grid only
   light_query_veto: 0.0  # beyond the paper, a diagnostic (docs/reactivity_log.md, "The loss is in one query"); 0: off
   render: live          # live: render the scene at every step (the arm moves to the cell); cache: the 24 cells
@@ -44,6 +45,8 @@ collector:
   frames_per_batch: 2048  # 16 envs x 128 steps
   total_frames: 20000000  # the grid's budget (the paper gives none for the pipe task)
   async_collection: false  # the pipe collects in this process (its render workers, env.num_workers, need it)
+  guided_switch_prob: 0.0  # beyond the paper: the share of Beginner-read episodes whose first moves after the reading a script makes
+  guided_switch_max_moves: 6  # (left out of the action loss; needs async_collection=false): README "Guided switches"
 
 loss:
   gamma: 0.99            # per own decision of each actor (discount); LTL2Action 0.94 (README, "The objective check")

@@ -442,6 +442,44 @@ def test_random_start_draws_empty_cells_and_default_keeps_the_centre():
         GridLTLEnv(num_envs=1, random_start="yes")
 
 
+def test_beside_uncertain_cells_are_the_empty_4_neighbours_of_ab_cells_on_the_torus():
+    from laqbl_rl.envs.grid import AB_CELL, EMPTY, beside_uncertain_cells
+
+    m = torch.full((1, 7, 7), EMPTY, dtype=torch.int64)
+    m[0, 0, 0] = AB_CELL  # its neighbours wrap: (6, 0), (1, 0), (0, 6), (0, 1)
+    m[0, 1, 0] = 5  # an event cell beside it is not a start cell
+    m[0, 4, 4] = AB_CELL
+    got = {tuple(x) for x in beside_uncertain_cells(m)[0].nonzero().tolist()}
+    assert got == {(6, 0), (0, 6), (0, 1), (3, 4), (5, 4), (4, 3), (4, 5)}
+
+
+def test_near_uncertain_start_puts_that_share_of_the_episodes_beside_an_ab_cell():
+    """near_uncertain_start=1: every reset is on an empty cell beside an ab cell (labels false), over many
+    maps and both ab cells' neighbours; 0.5: about half the episodes, the others at the centre; bad values are
+    refused at the door."""
+    from laqbl_rl.envs.grid import CENTRE, GRID_SIZE, GridLTLEnv, beside_uncertain_cells
+
+    env = GridLTLEnv(num_envs=64, seed=5, near_uncertain_start=1.0, new_map_each_episode=True)
+    starts = set()
+    for _ in range(3):
+        td = env.reset()
+        beside = beside_uncertain_cells(env.event_map).reshape(64, -1)
+        assert beside.gather(1, env._cell.unsqueeze(1)).all()
+        assert not td.get("labels").any()
+        assert torch.equal(td.get("observation")[:, -1].reshape(64, -1).argmax(1), env._cell)
+        starts.update(env._cell.tolist())
+    assert len(starts) > 20
+    centre = CENTRE * GRID_SIZE + CENTRE
+    half = GridLTLEnv(num_envs=512, seed=3, near_uncertain_start=0.5)
+    assert not beside_uncertain_cells(half.event_map)[0].reshape(-1)[centre]  # so every draw leaves the centre
+    half.reset()
+    moved = float((half._cell != centre).float().mean())
+    assert 0.43 < moved < 0.57  # Binomial(512, 0.5): 3 standard deviations are 0.066
+    for bad in (-0.1, 1.5, True, "0.5"):
+        with pytest.raises(ValueError, match="near_uncertain_start must be a probability"):
+            GridLTLEnv(num_envs=1, near_uncertain_start=bad)
+
+
 def test_agent_centric_view_rolls_the_map_onto_the_agent():
     """agent_centric=True: at every step the event channels are the fixed view rolled (on the torus) so that
     the agent's cell is the centre pixel, the agent channel is the centre alone, and labels, rewards' inputs

@@ -319,16 +319,18 @@ def test_evaluation_turns_the_training_time_aids_off(tmp_path, tiny_checkpoint):
     from laqbl_rl.training.checkpoint import load_policy_for_eval
 
     state = load_checkpoint(tiny_checkpoint)
-    state["config"]["env"].update(random_start=True, bonus_start=0.8, bonus_anneal_frames=10_000)
+    state["config"]["env"].update(random_start=True, near_uncertain_start=1.0, bonus_start=0.8,
+                                  bonus_anneal_frames=10_000)
     path = tmp_path / "aids.pt"
     save_checkpoint(path, state)
     env, _policy, info = load_policy_for_eval(path, None, 4, seed=10_000)
-    assert env.base_env.random_start is False
+    assert env.base_env.random_start is False and env.base_env.near_uncertain_start == 0.0
     belief_t = env.transform[-1]
     assert belief_t.bonus_start is None and belief_t.current_bonus == 0.4
     env.reset()
     assert [ep.bonus for ep in belief_t.episodes] == [0.4] * 4
     assert "random_start" not in info["settings"] and "bonus_start" not in info["settings"]
+    assert "near_uncertain_start" not in info["settings"]
 
 
 def test_evaluate_checkpoint_json(tiny_checkpoint):
@@ -957,6 +959,22 @@ def test_evaluate_seeds_the_policy_draws_and_restores_the_callers_generator():
     other = run(8)
     keys = ("return_mean", "episode_length_mean", "queries_mean", "empty_cell_visits_mean")
     assert any(other[k] != first[k] for k in keys), "seed 8 drew the same random actions as seed 7"
+
+
+def test_near_uncertain_start_is_a_grid_probability_checked_at_the_door():
+    """env.near_uncertain_start: a probability (else ConfigError naming the key), grid only (config and
+    factory refuse it for the pipe); the grid stack gets it (evaluation turns it off: the test above)."""
+    from laqbl_rl.envs import make_grid_env, make_pipe_env
+
+    for bad in (-0.5, 1.5):
+        with pytest.raises(ConfigError, match="env.near_uncertain_start=.*a probability in \\[0, 1\\]"):
+            from_dict({"env": {"near_uncertain_start": bad}})
+    with pytest.raises(ConfigError, match="env.near_uncertain_start > 0.*grid only"):
+        from_dict({"env": {"name": "pipe", "near_uncertain_start": 0.5}})
+    with pytest.raises(ValueError, match="near_uncertain_start > 0 is a grid option"):
+        make_pipe_env(1, "ours", 0, near_uncertain_start=0.5, render="cache")
+    assert from_dict({"env": {"near_uncertain_start": 0.75}}).env.near_uncertain_start == 0.75
+    assert make_grid_env(2, "ours", 0, near_uncertain_start=0.25).base_env.near_uncertain_start == 0.25
 
 
 def test_agent_centric_is_a_grid_setting_kept_by_evaluation(tmp_path, tiny_checkpoint):

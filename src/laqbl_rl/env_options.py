@@ -61,6 +61,11 @@ class EnvOptions:
     #: grid: start each episode on a uniformly drawn empty cell instead of the centre (exploring starts, beyond
     #: the paper: README "Ladder, rung 1, over seeds and maps"); a checkpoint's evaluation starts at the centre
     random_start: bool = False
+    #: grid: the probability that an episode starts on an empty cell beside an uncertain ("ab") cell, drawn
+    #: uniformly among them (beyond the paper, a training aid: the choice after a reading, rare and late in an
+    #: episode from the centre, comes within a move; README "Starts beside the ab cell"); else the centre (or
+    #: random_start's cell). A checkpoint's evaluation starts at the centre
+    near_uncertain_start: float = 0.0
     #: grid: the observation centred on the agent (the map rolled on the torus so that the agent's cell is
     #: the centre pixel), LTL2Action's view in its LetterWorld experiments (Letter-7x7-v3); False: the fixed
     #: map view. Part of the policy's input, so an evaluation keeps the checkpoint's (a checkpoint without

@@ -8,7 +8,8 @@ The env settings (``--depth``, ``--detector``, ``--p-expert``, ``--p-high``, ``-
 config (for ``--policy``: to the env's defaults, the paper's setting); each flag overrides its setting. The
 output lists the settings used, where they came from (``settings_from``) and which flags set them
 (``overrides``). The training-time aids are off whatever the run trained with: every episode starts at the
-centre (not ``env.random_start``) and pays ``env.bonus`` (not the bonus schedule's ``env.bonus_start``).
+centre (not ``env.random_start`` or ``env.near_uncertain_start``) and pays ``env.bonus`` (not the bonus
+schedule's ``env.bonus_start``).
 
 Episodes are split evenly over ``--num-envs`` parallel envs (each runs its quota, so short episodes are
 not over-represented). ``--seed`` seeds the episodes (tasks, maps of ``--policy``, detector draws) and the

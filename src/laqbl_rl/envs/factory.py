@@ -72,14 +72,15 @@ def make_grid_env(num_envs: int = 1, method: str = "ours", seed: int = 0, *, map
         options: the fields of :class:`~laqbl_rl.env_options.EnvOptions` (``depth``, ``task_sampler``,
             ``detector``, ``p_expert``, ``p_high``, ``p_low``, ``query_failure_prob``, ``bonus``,
             ``max_support``, ``max_nodes``, ``max_steps``, ``new_map_each_episode``, ``random_start``,
-            ``agent_centric``), defaults and
+            ``agent_centric``, ``near_uncertain_start``), defaults and
             meanings there; ``task_sampler`` may also be a sampler (``None``: the paper's grid tasks).
     """
     spec = method_spec(method)
     opts = env_options(EnvOptions, options, "make_grid_env")
     base = GridLTLEnv(num_envs=num_envs, seed=seed, max_steps=opts.max_steps,
                       new_map_each_episode=opts.new_map_each_episode, map_seed=map_seed,
-                      random_start=opts.random_start, agent_centric=opts.agent_centric)
+                      random_start=opts.random_start, agent_centric=opts.agent_centric,
+                      near_uncertain_start=opts.near_uncertain_start)
     props = GridLTLEnv.propositions
     sampler = resolve_sampler(opts.task_sampler, GridTaskSampler(depth=opts.depth, others=props[2:]), props,
                               opts.depth)

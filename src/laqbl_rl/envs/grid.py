@@ -36,7 +36,9 @@ class GridLTLEnv(CellGridEnv):
     cell, and the special ``ab`` cell occupies two cells; at an ``ab`` cell the agent satisfies ``a`` or
     ``b``, drawn once per episode (probability 1/2 each, the same for both ``ab`` cells). The agent starts
     at the centre ``(3, 3)``, which never holds an event (``random_start=True``: on a uniformly drawn empty
-    cell of its map, drawn at each reset: exploring starts, beyond the paper).
+    cell of its map, drawn at each reset: exploring starts, beyond the paper; ``near_uncertain_start=q``:
+    with probability q per episode, on a uniformly drawn empty cell beside an ``ab`` cell instead, so
+    that the choice after an ``ab`` reading comes sooner and more often in training, beyond the paper).
 
     =============================  =======================================================================
     Observation (``observation``)  float32 ``[B, 13, 7, 7]`` in {0, 1}: channels 0..11 = the events in the
@@ -75,7 +77,8 @@ class GridLTLEnv(CellGridEnv):
                                    episode seeds, share the training map), ``random_start`` (each episode
                                    starts on a random empty cell; default the centre), ``agent_centric``
                                    (the observation centred on the agent, above; default False, the
-                                   fixed map view).
+                                   fixed map view), ``near_uncertain_start`` (probability of starting
+                                   beside an ``ab`` cell, :func:`beside_uncertain_cells`; default 0).
     =============================  =======================================================================
 
     **Maps.** Event locations are random per seed and fixed for the env's lifetime (the paper: "randomized
@@ -118,9 +121,15 @@ class GridLTLEnv(CellGridEnv):
         map_seed: int | None = None,
         random_start: bool = False,
         agent_centric: bool = False,
+        near_uncertain_start: float = 0.0,
     ) -> None:
         if not isinstance(random_start, bool):
             raise TypeError(f"random_start must be a bool, got {random_start!r}")
+        if isinstance(near_uncertain_start, bool) or not isinstance(near_uncertain_start, (int, float)) \
+                or not 0.0 <= near_uncertain_start <= 1.0:
+            raise ValueError(f"near_uncertain_start must be a probability in [0, 1], got {near_uncertain_start!r} "
+                             "(0: every episode starts at the centre, or on random_start's cell)")
+        self.near_uncertain_start = float(near_uncertain_start)
         if not isinstance(agent_centric, bool):
             raise TypeError(f"agent_centric must be a bool, got {agent_centric!r}")
         self.random_start = random_start
@@ -234,9 +243,16 @@ class GridLTLEnv(CellGridEnv):
 
     def _start_cells(self) -> torch.Tensor:
         if not self.random_start:
-            return super()._start_cells()
-        empty = (self.event_map.reshape(self.num_envs, -1) == EMPTY).to(torch.float32)  # the centre is empty
-        return torch.multinomial(empty, 1, generator=self._rng).squeeze(1).to(self.device)
+            cells = super()._start_cells()
+        else:
+            empty = (self.event_map.reshape(self.num_envs, -1) == EMPTY).to(torch.float32)  # the centre is empty
+            cells = torch.multinomial(empty, 1, generator=self._rng).squeeze(1).to(self.device)
+        if self.near_uncertain_start > 0.0:
+            beside = beside_uncertain_cells(self.event_map).reshape(self.num_envs, -1).to(torch.float32).cpu()
+            near = torch.multinomial(beside, 1, generator=self._rng).squeeze(1).to(self.device)
+            drawn = (torch.rand(self.num_envs, generator=self._rng) < self.near_uncertain_start).to(self.device)
+            cells = torch.where(drawn, near, cells)
+        return cells
 
     def _observation(self) -> torch.Tensor:
         if self.agent_centric:
@@ -244,6 +260,16 @@ class GridLTLEnv(CellGridEnv):
         B, S = self.num_envs, GRID_SIZE
         agent = self._agent_planes[self._cell].view(B, 1, S, S)
         return torch.cat([self._event_obs, agent], dim=1)
+
+
+def beside_uncertain_cells(maps: torch.Tensor) -> torch.Tensor:
+    """bool ``[n, S, S]``: the empty cells of each map ``[n, S, S]`` (toroidal) that are a 4-neighbour of an
+    uncertain cell (an ``ab`` cell, code <= ``AB_CELL``). A valid map (:meth:`GridLTLEnv._valid_maps`) has at
+    least one in every row: each ``ab`` cell is reached from the centre through empty cells, so one of its
+    neighbours is empty."""
+    uncertain = maps <= AB_CELL
+    neighbour = (uncertain.roll(1, 1) | uncertain.roll(-1, 1) | uncertain.roll(1, 2) | uncertain.roll(-1, 2))
+    return neighbour & (maps == EMPTY)
 
 
 @functools.lru_cache(maxsize=8)

@@ -48,6 +48,8 @@ def make_pipe_env(num_envs: int = 1, method: str = "ours", seed: int = 0, *, map
         raise ValueError("random_start=True is a grid option: the pipe env starts at its fixed start cell")
     if opts.agent_centric:
         raise ValueError("agent_centric=True is a grid option: the pipe's observation is its hand camera's image")
+    if opts.near_uncertain_start:
+        raise ValueError("near_uncertain_start > 0 is a grid option: the pipe env starts at its fixed start cell")
     props = PipeLTLEnv.propositions
     sampler = resolve_sampler(opts.task_sampler, pipe_task_sampler(opts.depth), props, opts.depth)
     detector = cnn_detector(opts.detector_checkpoint, opts.p_expert, seed) if opts.detector == "cnn" else None

@@ -60,6 +60,12 @@ class CollectorConfig:
     #: collect in a worker process while the update runs here (both cores; at most one update of
     #: policy lag: trainer.make_collector); false: collect and update in turn in one process
     async_collection: bool = True
+    #: guided switches (beyond the paper, a training aid: README "Guided switches", training.guided): the share
+    #: of the episodes with a Beginner ab reading whose first moves after it the scripted reactive policy makes
+    #: (those moves are left out of the action actor's PPO loss); 0: off, the paper's training
+    guided_switch_prob: float = 0.0
+    guided_switch_max_moves: int = 6  #: a guided episode's guided moves: uniform in 1..this
+
 
 
 @dataclass
@@ -202,6 +208,11 @@ class TrainConfig:
                               "(0: off, the paper's semantics; 0.5 voids readings that complete a branch below 0.5)")
         if self.env.name == "pipe" and self.env.random_start:
             raise ConfigError("env.random_start=true: the pipe env starts at its fixed start cell (grid only)")
+        if not 0.0 <= self.env.near_uncertain_start <= 1.0:
+            raise ConfigError(f"env.near_uncertain_start={self.env.near_uncertain_start}: a probability in [0, 1] "
+                              "(0: every episode starts at the centre, the paper's start)")
+        if self.env.name == "pipe" and self.env.near_uncertain_start > 0:
+            raise ConfigError("env.near_uncertain_start > 0: the pipe env starts at its fixed start cell (grid only)")
         if self.env.name == "pipe" and self.env.agent_centric:
             raise ConfigError("env.agent_centric=true: the pipe's observation is its hand camera's image (grid only)")
         if self.env.name == "pipe" and self.env.num_workers > 0 and self.collector.async_collection:
@@ -260,6 +271,20 @@ class TrainConfig:
             if self.env.bonus_gate_window < 1:
                 raise ConfigError(f"env.bonus_gate_window (updates pooled) must be >= 1, got "
                                   f"{self.env.bonus_gate_window}")
+        if self.collector.guided_switch_prob:
+            if not 0.0 <= self.collector.guided_switch_prob <= 1.0:
+                raise ConfigError(f"collector.guided_switch_prob={self.collector.guided_switch_prob}: a probability "
+                                  "in [0, 1] (0: off, the paper's training)")
+            if self.collector.guided_switch_max_moves < 1:
+                raise ConfigError(f"collector.guided_switch_max_moves must be >= 1, got "
+                                  f"{self.collector.guided_switch_max_moves}")
+            if self.collector.async_collection:
+                raise ConfigError("collector.guided_switch_prob > 0 needs collector.async_collection=false: the "
+                                  "scripted moves read the env the trainer collects with, which a worker "
+                                  "process's copy is not")
+            if self.method != "ours":
+                raise ConfigError(f"collector.guided_switch_prob > 0 guides the switch after a Beginner reading "
+                                  f"of the belief; method={self.method!r} has no belief (use method=ours)")
         for name, value in (("env.max_support", self.env.max_support), ("env.max_steps", self.env.max_steps)):
             if value < 1:
                 raise ConfigError(f"{name} must be >= 1, got {value}")

@@ -25,7 +25,7 @@ from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from .. import keys
 from ..belief import annealed_bonus
-from ..methods import QUERY_PHASE
+from ..methods import MOVE_PHASE, QUERY_PHASE
 from ..metrics import EpisodeMetrics
 from ..models import ConfidenceGatedHead, value_operator
 from ..transforms import EXPERT, belief_transform_of
@@ -34,6 +34,7 @@ from .bonus_gate import BonusGate
 from .build import AgentModels, build_models, make_env_for
 from .checkpoint import load_models, rng_state, save_checkpoint, set_rng_state, widen_critic_inputs
 from .config import TrainConfig, check_device, to_dict
+from .guided import GUIDED, GuidedSwitch
 from .run_dir import open_run
 
 __all__ = ["AgentModels", "build_models", "copy_weights_", "decision_weights", "learner_models", "make_env_for",
@@ -149,7 +150,8 @@ def _advantages(batch, ln: _Learner, cfg: TrainConfig) -> torch.Tensor:
     ``batch`` [B,T] and returns the mask of this actor's usable decisions.
 
     The critic runs on this actor's own steps only (``decision_point_gae`` reads V on own steps alone;
-    ``<key>_value`` is 0 elsewhere), and on the trunk's input keys only."""
+    ``<key>_value`` is 0 elsewhere), and on the trunk's input keys only. The moves of a guided switch
+    (``guided``, :mod:`~laqbl_rl.training.guided`) are not the action actor's own: env transitions to it."""
     b, t = batch.shape
     dev = batch.device
     last = batch[:, -1].get("next")
@@ -157,6 +159,8 @@ def _advantages(batch, ln: _Learner, cfg: TrainConfig) -> torch.Tensor:
         own, next_own = torch.ones(b, t, dtype=torch.bool, device=dev), torch.ones(b, dtype=torch.bool, device=dev)
     else:
         own, next_own = batch.get(keys.PHASE) == ln.phase, last.get(keys.PHASE) == ln.phase
+    if ln.phase == MOVE_PHASE and GUIDED in batch.keys():
+        own = own & ~batch.get(GUIDED).reshape(b, t)
     value_key = f"{ln.key}_value"
     rows = own.reshape(-1).nonzero().squeeze(-1)
     value = torch.zeros(b * t, device=dev)
@@ -281,7 +285,11 @@ def train(cfg: TrainConfig) -> dict:
     if remaining <= 0:
         return metrics_out
     total = math.ceil(remaining / cfg.collector.frames_per_batch) * cfg.collector.frames_per_batch
-    collector = make_collector(cfg, env, models.policy, total, seed=cfg.seed + 1_000_003 * updates,
+    behaviour = models.policy  # what the collector acts with: the policies, or them with guided switches
+    if cfg.collector.guided_switch_prob > 0:
+        behaviour = GuidedSwitch(env, models.policy, cfg.collector.guided_switch_prob,
+                                 cfg.collector.guided_switch_max_moves, seed=cfg.seed + 1_000_003 * updates)
+    collector = make_collector(cfg, env, behaviour, total, seed=cfg.seed + 1_000_003 * updates,
                                frames_done=frames)
     bar = _progress(cfg, frames)
     t_last = time.perf_counter()
@@ -394,6 +402,9 @@ def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, c
         on_query = phase == QUERY_PHASE
         queries = batch.get(keys.QUERY)[on_query]
         out["train/query_rate"] = float((queries == 1).float().mean()) if on_query.any() else 0.0
+    if GUIDED in batch.keys() and phase is not None:  # guided switches: their share of the moves
+        on_move = phase == MOVE_PHASE
+        out["train/guided_move_share"] = float(batch.get(GUIDED)[on_move].float().mean()) if on_move.any() else 0.0
     for key, terms in losses.items():
         for k, v in terms.items():
             out[f"{key}/{k}"] = v

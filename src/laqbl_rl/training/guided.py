@@ -1,0 +1,85 @@
+"""Guided switches (beyond the paper, a training aid for issue #8): the scripted reactive policy makes the
+first moves of some switches after a Beginner reading, and PPO learns from the agent's own moves after them.
+
+Why: ``scripts/forced_switch.py`` finds that an agent which follows the Expert's reading does not carry a switch
+through once started: with the first 1 / 2 / 3 / 5 moves after a Beginner reading made for it, it completes
+the other disjunct in 14% / 24% / 34% / 55% of the episodes, and only with the whole path made for it in 80%
+(docs/reactivity_log.md). So a single move towards the other disjunct is worth nothing to it, and the
+switch is a chain of moves to learn at states it rarely visits: after a Beginner reading, some way along the
+path to the other disjunct. A guided prefix puts it there (a restart distribution along the path, as
+learning from a demonstration's states does), and the moves it then makes itself are ordinary on-policy
+samples.
+
+:class:`GuidedSwitch` wraps the collector's policy. On every move step it lets the policy act, then, in an
+env whose belief has just become uncertain (largest weight below ``confidence``: an ab reading by the
+Beginner; an Expert's 0.95 / 0.05 is not), it draws once per episode whether to guide (probability ``prob``)
+and how many moves (uniform in 1..``max_moves``); those moves are replaced by the scripted reactive
+policy's (:class:`~laqbl_rl.policies.ScriptedPolicy`, which knows the map) and marked ``guided`` (bool
+``[B]``). The query policy is never guided. The trainer leaves the guided moves out of the action actor's
+decisions (:func:`~laqbl_rl.training.trainer._advantages`): to the actor they are env transitions, as the
+query steps are, so its preceding decision (the move onto the ab cell) is credited with what happens until
+its next own decision. Evaluation never guides.
+"""
+
+from __future__ import annotations
+
+import random
+
+import torch
+from tensordict.nn import TensorDictModuleBase
+
+from .. import keys
+from ..methods import MOVE_PHASE
+
+__all__ = ["GUIDED", "GuidedSwitch"]
+
+GUIDED = "guided"  #: bool [B]: this step's move was made by the scripted reactive policy (a guided switch)
+
+
+class GuidedSwitch(TensorDictModuleBase):
+    """``policy`` (a TensorDict module writing ``action`` and ``query``) with guided switches in ``env`` (the
+    in-process env it acts in: the script reads its map, agent and belief). ``prob`` in [0, 1], ``max_moves``
+    >= 1, ``confidence`` the Beginner/Expert threshold on the largest belief weight, ``seed`` the draws."""
+
+    def __init__(self, env, policy, prob: float, max_moves: int, confidence: float = 0.9, seed: int = 0):
+        super().__init__()
+        from ..policies import ScriptedPolicy  # the policies import the methods and transforms only
+
+        if not 0.0 <= prob <= 1.0 or max_moves < 1:
+            raise ValueError(f"GuidedSwitch needs prob in [0, 1] and max_moves >= 1, got {prob}, {max_moves}")
+        self.policy, self.prob, self.max_moves, self.confidence = policy, prob, max_moves, confidence
+        self.script = ScriptedPolicy(env, "reactive", confidence)
+        self.in_keys = list(dict.fromkeys([*policy.in_keys, keys.PHASE, keys.STEP_COUNT, keys.BELIEF_WEIGHTS]))
+        self.out_keys = [*policy.out_keys, GUIDED]
+        b = env.batch_size[0]
+        self._left = [0] * b  # guided moves still to make, per env
+        self._seen = [False] * b  # this episode's uncertain reading has been seen
+        self._rng = random.Random(seed)
+
+    def forward(self, td):
+        td = self.policy(td)
+        b = td.batch_size[0]
+        guided = torch.zeros(b, dtype=torch.bool)
+        move = (td.get(keys.PHASE).reshape(b) == MOVE_PHASE).tolist()
+        fresh = (td.get(keys.STEP_COUNT).reshape(b) == 0).tolist()
+        uncertain = (td.get(keys.BELIEF_WEIGHTS).max(-1).values < self.confidence).reshape(b).tolist()
+        action = None
+        for i in range(b):
+            if fresh[i]:
+                self._left[i], self._seen[i] = 0, False
+            if not move[i]:
+                continue
+            if uncertain[i] and not self._seen[i]:
+                self._seen[i] = True
+                if self._rng.random() < self.prob:
+                    self._left[i] = self._rng.randint(1, self.max_moves)
+            if self._left[i] > 0:
+                if action is None:
+                    action, pos = td.get(keys.ACTION).clone(), self.script.base.agent_pos
+                action[i] = self.script._move(pos[i], self.script._cells(i, self.script._target(i)))
+                self._left[i] -= 1
+                guided[i] = True
+        if action is not None:
+            td.set(keys.ACTION, action)
+        td.set(GUIDED, guided.to(td.device))
+        return td
