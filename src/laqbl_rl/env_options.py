@@ -62,8 +62,8 @@ class EnvOptions:
     #: the paper: README "Ladder, rung 1, over seeds and maps"); a checkpoint's evaluation starts at the centre
     random_start: bool = False
     #: grid: the probability that an episode starts on an empty cell beside an uncertain ("ab") cell, drawn
-    #: uniformly among them (beyond the paper, a training aid: the choice after a reading, rare and late in an
-    #: episode from the centre, comes within a move; README "Starts beside the ab cell"); else the centre (or
+    #: uniformly among them (beyond the paper, a training aid: the reading and the choice after it come within
+    #: a move; README "Starts beside the ab cell"); else the centre (or
     #: random_start's cell). A checkpoint's evaluation starts at the centre
     near_uncertain_start: float = 0.0
     #: grid: the observation centred on the agent (the map rolled on the torus so that the agent's cell is

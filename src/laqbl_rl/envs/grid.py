@@ -38,7 +38,7 @@ class GridLTLEnv(CellGridEnv):
     at the centre ``(3, 3)``, which never holds an event (``random_start=True``: on a uniformly drawn empty
     cell of its map, drawn at each reset: exploring starts, beyond the paper; ``near_uncertain_start=q``:
     with probability q per episode, on a uniformly drawn empty cell beside an ``ab`` cell instead, so
-    that the choice after an ``ab`` reading comes sooner and more often in training, beyond the paper).
+    that the reading and the choice after it come within a move, beyond the paper).
 
     =============================  =======================================================================
     Observation (``observation``)  float32 ``[B, 13, 7, 7]`` in {0, 1}: channels 0..11 = the events in the
