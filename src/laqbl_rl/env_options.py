@@ -63,8 +63,8 @@ class EnvOptions:
     random_start: bool = False
     #: grid: the probability that an episode starts on an empty cell beside an uncertain ("ab") cell, drawn
     #: uniformly among them (beyond the paper, a training aid: the reading and the choice after it come within
-    #: a move; README "Starts beside the ab cell"); else the centre (or
-    #: random_start's cell). A checkpoint's evaluation starts at the centre
+    #: a move; README "Starts beside the ab cell"); else the centre (or random_start's cell). A checkpoint's
+    #: evaluation starts at the centre
     near_uncertain_start: float = 0.0
     #: grid: the observation centred on the agent (the map rolled on the torus so that the agent's cell is
     #: the centre pixel), LTL2Action's view in its LetterWorld experiments (Letter-7x7-v3); False: the fixed

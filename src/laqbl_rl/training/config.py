@@ -67,7 +67,6 @@ class CollectorConfig:
     guided_switch_max_moves: int = 6  #: a guided episode's guided moves: uniform in 1..this
 
 
-
 @dataclass
 class LossConfig:
     gamma: float = 0.99  #: per own decision (``discount``); LTL2Action: 0.94 (README, "The objective check")
