@@ -19,6 +19,11 @@ disjunct completed; ``other``: timeout, query failure). Per group (JSON, one lin
 * ``moves``: mean number of its moves after the reading (a branch followed at once is a few moves away);
 * ``query_adv_q1`` / ``query_adv_q0``: mean query-actor advantage after the reading, when it queried / not.
 
+The groups are by outcome: an episode that began to switch and turned back counts as ``through``, and a
+move's advantage carries the luck of the moves after it, so the gap between the groups overstates what the
+first move alone is worth; ``scripts/forced_switch.py`` measures that without the selection
+(docs/reactivity_log.md, "Starts beside the ab cell, and a switch that is not carried through").
+
 ``--interference R``: does an update on one detector's episodes move the choice after the other's reading?
 The probe states are the first moves after an ab reading, per detector kind, with the checkpoint's most likely
 move there (after a Beginner reading: mostly the switch). From fresh copies of the checkpoint's models, the
