@@ -25,56 +25,21 @@ import argparse
 import copy
 import json
 
-from laqbl_rl import keys
 from laqbl_rl.evaluate import evaluate
-from laqbl_rl.methods import MOVE_PHASE
-from laqbl_rl.policies.scripted import ScriptedPolicy, sequences
 from laqbl_rl.training import from_dict
 from laqbl_rl.training.build import build_models, make_env_for
 from laqbl_rl.training.checkpoint import load_checkpoint, load_models, sampling_policy
+from laqbl_rl.training.guided import GuidedSwitch
 
 REPORT = ("return_mean", "discounted_return_mean", "beginner/switched_after_ab", "beginner/queried_ab",
           "end/wrong_branch", "end/timeout", "queries_mean")
 
 
-class ForcedSwitch:
-    """``td -> td``: ``learned`` everywhere, except that the first ``k`` moves after an uncertain reading are
-    the scripted reactive policy's (per env; the count restarts with each episode)."""
-
-    def __init__(self, env, learned, k: int, confidence: float):
-        self.env, self.learned, self.k, self.confidence = env, learned, k, confidence
-        self.script = ScriptedPolicy(env, "reactive", confidence)
-        b = env.batch_size[0]
-        self.left = [0] * b  # forced moves still to make
-        self.seen = [False] * b  # this episode's uncertain reading has been seen
-        self.readings = self.forced_moves = 0  # uncertain readings seen, moves made by the script (all envs)
-
-    def _uncertain(self, i: int) -> bool:
-        psi, u, w = self.script.belief.episodes[i].belief.branches()[0]
-        started = not u.is_constant and any(s[0] not in self.script.uncertain for s in sequences(u))
-        return started and w < self.confidence
-
-    def __call__(self, td):
-        td = self.learned(td)
-        phase = td.get(keys.PHASE).reshape(-1).tolist()
-        steps = td.get(keys.STEP_COUNT).reshape(-1).tolist()
-        action = td.get(keys.ACTION).clone()
-        pos = self.script.base.agent_pos
-        for i, ph in enumerate(phase):
-            if steps[i] == 0:  # a new episode
-                self.left[i], self.seen[i] = 0, False
-            if ph != MOVE_PHASE:
-                continue
-            if not self.seen[i] and self._uncertain(i):
-                self.seen[i], self.left[i] = True, self.k
-                self.readings += 1
-            if self.left[i] > 0:
-                cells = self.script._cells(i, self.script._target(i))
-                action[i] = self.script._move(pos[i], cells)
-                self.left[i] -= 1
-                self.forced_moves += 1
-        td.set(keys.ACTION, action)
-        return td
+def forced(env, policy, k: int, confidence: float = 0.9) -> GuidedSwitch:
+    """``policy`` (a TensorDict module) in ``env``, except that the first ``k`` moves after every uncertain
+    reading are the scripted reactive policy's: a guided switch (:class:`~laqbl_rl.training.guided.GuidedSwitch`)
+    in every episode, of exactly ``k`` moves. Its ``readings`` / ``guided_moves`` count what happened."""
+    return GuidedSwitch(env, policy, 1.0, k, confidence, min_moves=k)
 
 
 def main(argv=None) -> None:
@@ -98,7 +63,7 @@ def main(argv=None) -> None:
         env = make_env_for(cfg, a.num_envs, a.test_seed, map_seed=cfg.seed)
         models = build_models(cfg, env)
         load_models(models, state, a.checkpoint)
-        policy = ForcedSwitch(env, sampling_policy(models.policy), k, a.confidence)
+        policy = sampling_policy(forced(env, models.policy, k, a.confidence))  # the agent's draws sampled
         s = evaluate(env, policy, a.episodes, gamma=cfg.loss.gamma, discount=cfg.loss.discount, seed=a.test_seed)
         env.close()
         print(json.dumps({"checkpoint": a.checkpoint, "forced": k, "episodes": a.episodes,

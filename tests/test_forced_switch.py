@@ -10,7 +10,7 @@ from laqbl_rl.policies import ScriptedPolicy
 
 def _run(behaviour: str, k: int, p_expert: float, episodes: int = 24):
     env = make_grid_env(8, "ours", 3, p_expert=p_expert, query_failure_prob=0.0, depth="2")
-    policy = load_script("forced_switch").ForcedSwitch(env, ScriptedPolicy(env, behaviour), k, 0.9)
+    policy = load_script("forced_switch").forced(env, ScriptedPolicy(env, behaviour), k, 0.9)
     summary = evaluate(env, policy, episodes, seed=5)
     env.close()
     return policy, summary
@@ -20,14 +20,14 @@ def test_the_script_makes_exactly_k_moves_after_each_beginner_reading():
     policy, summary = _run("reactive", 2, p_expert=0.0)
     assert policy.readings >= 24  # every Beginner episode of the reactive policy reads an ab cell
     # each switch is longer than two moves; an env's last episode may be cut when the evaluation stops
-    assert 2 * policy.readings - 8 <= policy.forced_moves <= 2 * policy.readings
+    assert 2 * policy.readings - 8 <= policy.guided_moves <= 2 * policy.readings
     _, alone = _run("reactive", 0, p_expert=0.0)
     assert summary["return_mean"] == alone["return_mean"]  # the forced moves are reactive's own moves
 
 
 def test_no_forced_moves_after_an_expert_reading():
     policy, _ = _run("reactive", 1000, p_expert=1.0)
-    assert policy.readings == 0 and policy.forced_moves == 0
+    assert policy.readings == 0 and policy.guided_moves == 0
 
 
 def test_forcing_the_whole_switch_turns_through_into_the_switch():
@@ -37,5 +37,5 @@ def test_forcing_the_whole_switch_turns_through_into_the_switch():
     _, alone = _run("through", 0, p_expert=0.0)
     policy, forced = _run("through", 1000, p_expert=0.0)
     assert alone["beginner/switched_after_ab"] == 0.0 and alone["end/wrong_branch"] > 0.2
-    assert policy.forced_moves > policy.readings
+    assert policy.guided_moves > policy.readings
     assert forced["end/wrong_branch"] == 0.0

@@ -4,7 +4,6 @@ Beginner reading in that share of the episodes, and the action actor's PPO leave
 import pytest
 import torch
 from tensordict import TensorDict
-from tensordict.nn import TensorDictModuleBase
 
 from laqbl_rl import keys
 from laqbl_rl.envs import make_grid_env
@@ -15,21 +14,9 @@ from laqbl_rl.training.config import ConfigError
 from laqbl_rl.training.guided import GUIDED, GuidedSwitch
 
 
-class _Scripted(TensorDictModuleBase):
-    """A scripted policy as the TensorDict module the collector's policy is."""
-
-    def __init__(self, env, behaviour):
-        super().__init__()
-        self.script = ScriptedPolicy(env, behaviour)
-        self.in_keys, self.out_keys = [keys.PHASE], [keys.ACTION, keys.QUERY]
-
-    def forward(self, td):
-        return self.script(td)
-
-
 def _rollout(p_expert: float, prob: float, max_moves: int, steps: int = 400):
     env = make_grid_env(8, "ours", 3, p_expert=p_expert, query_failure_prob=0.0, depth="2")
-    inner = _Scripted(env, "reactive")
+    inner = ScriptedPolicy(env, "reactive")
     policy = GuidedSwitch(env, inner, prob, max_moves, seed=1)
     td = env.rollout(steps, policy, break_when_any_done=False, auto_reset=True)
     env.close()
@@ -92,6 +79,15 @@ def test_the_action_actor_leaves_the_guided_moves_out(monkeypatch):
         tm._advantages(batch, ln, cfg)
     assert torch.equal(seen["own"][0], (phase == MOVE_PHASE) & ~guided)
     assert torch.equal(seen["own"][1], phase == 1)
+
+
+def test_scripted_policy_declares_its_keys_and_bad_move_counts_are_refused():
+    env = make_grid_env(2, "ours", 0)
+    script = ScriptedPolicy(env, "reactive")
+    assert script.in_keys == [keys.PHASE] and script.out_keys == [keys.ACTION, keys.QUERY]
+    for prob, lo, hi in ((1.5, 1, 2), (0.5, 3, 2), (0.5, -1, 2)):
+        with pytest.raises(ValueError, match="GuidedSwitch needs prob in"):
+            GuidedSwitch(env, script, prob, hi, min_moves=lo)
 
 
 def test_guided_switches_are_checked_at_the_door():

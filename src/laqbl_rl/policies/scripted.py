@@ -80,6 +80,9 @@ class ScriptedPolicy:
         self.uncertain = {p for g in self.base.uncertain_groups for p in g}
         self.group_of = {p: gi for gi, g in enumerate(self.base.uncertain_groups) for p in g}
         self.index = {p: i for i, p in enumerate(props)}
+        # what it reads and writes, as a TensorDict module declares (training.guided.GuidedSwitch wraps either)
+        self.in_keys = [keys.PHASE]
+        self.out_keys = [keys.ACTION, *([keys.QUERY] if keys.QUERY in env.action_keys else [])]
 
     # -- planning ----------------------------------------------------------------------------------
     def _target(self, i: int) -> str:
@@ -115,6 +118,11 @@ class ScriptedPolicy:
         if dc:
             return RIGHT if dc > 0 else LEFT
         return UP  # already there (a move step): step off and come back is never needed by the tasks
+
+    def move(self, i: int, pos: torch.Tensor) -> int:
+        """The move env i makes now, from ``pos`` (its ``agent_pos`` row), towards its target's nearest cell
+        (what :meth:`__call__` writes there on a move step; for other policies' steps, e.g. guided switches)."""
+        return self._move(pos, self._cells(i, self._target(i)))
 
     def __call__(self, td):
         b = td.batch_size[0]

@@ -38,16 +38,22 @@ GUIDED = "guided"  #: bool [B]: this step's move was made by the scripted reacti
 
 class GuidedSwitch(TensorDictModuleBase):
     """``policy`` (a TensorDict module writing ``action`` and ``query``) with guided switches in ``env`` (the
-    in-process env it acts in: the script reads its map, agent and belief). ``prob`` in [0, 1], ``max_moves``
-    >= 1, ``confidence`` the Beginner/Expert threshold on the largest belief weight, ``seed`` the draws."""
+    in-process env it acts in: the script reads its map, agent and belief). ``prob`` in [0, 1]; a guided
+    episode's moves are uniform in ``min_moves``..``max_moves`` (``0 <= min_moves <= max_moves``; equal: a
+    fixed count, as ``scripts/forced_switch.py`` uses); ``confidence`` the Beginner/Expert threshold on the
+    largest belief weight, ``seed`` the draws. ``readings`` and ``guided_moves`` count the uncertain readings
+    seen and the moves guided, over all envs."""
 
-    def __init__(self, env, policy, prob: float, max_moves: int, confidence: float = 0.9, seed: int = 0):
+    def __init__(self, env, policy, prob: float, max_moves: int, confidence: float = 0.9, seed: int = 0,
+                 min_moves: int = 1):
         super().__init__()
         from ..policies import ScriptedPolicy  # the policies import the methods and transforms only
 
-        if not 0.0 <= prob <= 1.0 or max_moves < 1:
-            raise ValueError(f"GuidedSwitch needs prob in [0, 1] and max_moves >= 1, got {prob}, {max_moves}")
-        self.policy, self.prob, self.max_moves, self.confidence = policy, prob, max_moves, confidence
+        if not 0.0 <= prob <= 1.0 or not 0 <= min_moves <= max_moves:
+            raise ValueError(f"GuidedSwitch needs prob in [0, 1] and 0 <= min_moves <= max_moves, got {prob}, "
+                             f"{min_moves}, {max_moves}")
+        self.policy, self.prob, self.confidence = policy, prob, confidence
+        self.min_moves, self.max_moves = min_moves, max_moves
         self.script = ScriptedPolicy(env, "reactive", confidence)
         self.in_keys = list(dict.fromkeys([*policy.in_keys, keys.PHASE, keys.STEP_COUNT, keys.BELIEF_WEIGHTS]))
         self.out_keys = [*policy.out_keys, GUIDED]
@@ -55,6 +61,7 @@ class GuidedSwitch(TensorDictModuleBase):
         self._left = [0] * b  # guided moves still to make, per env
         self._seen = [False] * b  # this episode's uncertain reading has been seen
         self._rng = random.Random(seed)
+        self.readings = self.guided_moves = 0
 
     def forward(self, td):
         td = self.policy(td)
@@ -71,13 +78,15 @@ class GuidedSwitch(TensorDictModuleBase):
                 continue
             if uncertain[i] and not self._seen[i]:
                 self._seen[i] = True
+                self.readings += 1
                 if self._rng.random() < self.prob:
-                    self._left[i] = self._rng.randint(1, self.max_moves)
+                    self._left[i] = self._rng.randint(self.min_moves, self.max_moves)
             if self._left[i] > 0:
                 if action is None:
                     action, pos = td.get(keys.ACTION).clone(), self.script.base.agent_pos
-                action[i] = self.script._move(pos[i], self.script._cells(i, self.script._target(i)))
+                action[i] = self.script.move(i, pos[i])
                 self._left[i] -= 1
+                self.guided_moves += 1
                 guided[i] = True
         if action is not None:
             td.set(keys.ACTION, action)
