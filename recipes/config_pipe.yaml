@@ -29,6 +29,7 @@ env:
   bonus_anneal_frames: 0 # this many training frames (null/0: env.bonus throughout, the paper)
   bonus_gate: null      # the schedule's clock runs only while P(wrong | through), Expert, pooled over
   bonus_gate_window: 50 # this many updates, is <= bonus_gate (needs async_collection=false; README "The bonus schedule")
+  map_seed: null        # grid only (the pipe's layout is fixed)
   max_support: 8        # K
   max_nodes: 64         # N
   new_map_each_episode: false   # the pipe layout is fixed (true is rejected)
@@ -47,6 +48,9 @@ collector:
   async_collection: false  # the pipe collects in this process (its render workers, env.num_workers, need it)
   guided_switch_prob: 0.0  # beyond the paper: the share of Beginner-read episodes whose first moves after the reading a script makes
   guided_switch_max_moves: 6  # (left out of the action loss; needs async_collection=false): README "Guided switches"
+  guided_switch_mode: prefix  # prefix: the first 1..max_moves moves | backward: all but the path's last l,
+  guided_switch_leave_moves: 16  # l uniform in 0..L, L from 0 to this over
+  guided_switch_leave_frames: 300000  # this many frames (the chain learned from its end)
 
 loss:
   gamma: 0.99            # per own decision of each actor (discount); LTL2Action 0.94 (README, "The objective check")

@@ -165,7 +165,7 @@ def _log_probs(ln, head, rows) -> torch.Tensor:
 def interference(cfg, state, path, td, repeats: int, sample: int, seed: int) -> dict:
     """``--interference`` (module docstring): mean change of log pi(probe move) per training group and probe kind."""
     torch.manual_seed(seed)
-    env = make_env_for(cfg, 1, seed, map_seed=cfg.seed)
+    env = make_env_for(cfg, 1, seed, map_seed=cfg.training_map_seed)
 
     def fresh():
         models = build_models(cfg, env)
@@ -269,7 +269,7 @@ def main(argv=None) -> None:
         d[sect][name] = yaml.safe_load(value)  # a number, true/false, null or a string, as Hydra reads it
     cfg = from_dict(d)
     torch.manual_seed(a.seed)
-    env = make_env_for(cfg, cfg.env.num_envs, a.seed, map_seed=cfg.seed)
+    env = make_env_for(cfg, cfg.env.num_envs, a.seed, map_seed=cfg.training_map_seed)
     models = build_models(cfg, env)
     load_models(models, state, a.checkpoint)
     td = rollout_advantages(cfg, models, env, a.steps)

@@ -215,7 +215,7 @@ def main(argv=None) -> None:
         raise SystemExit("clone_scripted.py clones into the grid's `ours` models (method=ours, the grid env)")
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    env = make_env_for(cfg, args.num_envs, cfg.seed + 77, map_seed=cfg.seed)
+    env = make_env_for(cfg, args.num_envs, cfg.seed + 77, map_seed=cfg.training_map_seed)
     models = build_models(cfg, env)
     if args.init:
         load_models(models, load_checkpoint(args.init), args.init)

@@ -4,7 +4,8 @@ behaviour it converged to.
 
     .venv/bin/python scripts/collect_ladder.py [--runs runs] [--out docs/results/ladder1_seeds.jsonl]
 
-It prints the table per lever, then the behaviour of each run by map (the seed is the map).
+It prints the table per lever, then the behaviour of each run by map (the run's ``env.map_seed``, else its
+seed; several seeds on one map show as one letter each, in seed order).
 Behaviour: ``reactive`` when the reaction accuracy (RCT) is >= 0.75; else ``avoid`` when the agent rarely
 passes the ab cell (reactivity < 0.2) and ``through`` when it nearly always does (> 0.8); else ``mixed``.
 """
@@ -48,7 +49,9 @@ def main(argv=None) -> int:
             continue
         ckpt = path.with_name(path.name.replace(".eval.json", "")) / "config.json"
         cfg = json.loads(ckpt.read_text()) if ckpt.is_file() else {}
+        map_seed = cfg.get("env", {}).get("map_seed")
         row = {"rung": int(m["rung"]), "lever": m["tag"] or "default", "method": m["method"], "seed": int(m["seed"]),
+               "map": int(m["seed"]) if map_seed is None else int(map_seed),
                "normalize_advantage": cfg.get("loss", {}).get("normalize_advantage"),
                "entropy_coeff": cfg.get("loss", {}).get("entropy_coeff"), "lr": cfg.get("optim", {}).get("lr"),
                "num_envs": cfg.get("env", {}).get("num_envs"), "random_start": cfg.get("env", {}).get("random_start"),
@@ -80,13 +83,15 @@ def main(argv=None) -> int:
               f"{n['reactive']} / {n['avoid']} / {n['through']} / {n['mixed']} | "
               + ", ".join(f"{r['return_mean']:.2f}" for r in rs) + " | "
               + ", ".join(f"{100 * r['reactivity_accuracy']:.0f}%" for r in rs) + " |")
-    # the same runs by map (seed = map): R reactive, A avoid, T through, M mixed
-    seeds = sorted({r["seed"] for r in rows})
-    print("\n| rung | lever | method | " + " | ".join(f"map {s}" for s in seeds) + " |")
-    print("| --- | --- | --- | " + " | ".join("---" for _ in seeds) + " |")
+    # the same runs by map: R reactive, A avoid, T through, M mixed (one letter per seed, in seed order)
+    maps = sorted({r["map"] for r in rows})
+    print("\n| rung | lever | method | " + " | ".join(f"map {s}" for s in maps) + " |")
+    print("| --- | --- | --- | " + " | ".join("---" for _ in maps) + " |")
     for (rung, lever, method), rs in sorted(groups.items()):
-        by_seed = {r["seed"]: r["behaviour"][0].upper() for r in rs}
-        print(f"| {rung} | {lever} | {method} | " + " | ".join(by_seed.get(s, "") for s in seeds) + " |")
+        by_map = defaultdict(str)
+        for r in rs:  # sorted by seed above
+            by_map[r["map"]] += r["behaviour"][0].upper()
+        print(f"| {rung} | {lever} | {method} | " + " | ".join(by_map.get(s, "") for s in maps) + " |")
     print(f"wrote {args.out} ({len(rows)} runs)")
     return 0
 

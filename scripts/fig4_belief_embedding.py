@@ -39,7 +39,7 @@ def analyse(args) -> tuple[dict, list[dict]]:
     from laqbl_rl.training.build import make_env_for
 
     cfg, env, trained, frames = load_agent(args.checkpoint, args.num_envs, args.seed)
-    untrained_env = make_env_for(cfg, args.num_envs, args.seed, map_seed=cfg.seed)
+    untrained_env = make_env_for(cfg, args.num_envs, args.seed, map_seed=cfg.training_map_seed)
     sampler = untrained_env.transform[-1].task_sampler
     if not hasattr(sampler, "tasks"):
         raise SystemExit(f"{args.checkpoint} was trained on task_sampler={cfg.env.task_sampler!r}; Fig. 4 colours a "

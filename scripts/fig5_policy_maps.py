@@ -40,9 +40,9 @@ def build(args) -> dict:
     task = make_sampler("fig5").tasks[0]
     agents = {name: load_agent(path, 1, 0, task_sampler="fig5") for name, path in
               (("ltl2action", args.ltl2action), ("ours", args.ours))}
-    seeds = {name: a[0].seed for name, a in agents.items()}
+    seeds = {name: a[0].training_map_seed for name, a in agents.items()}
     if len(set(seeds.values())) != 1:
-        raise SystemExit(f"the two checkpoints were trained on different maps (seeds {seeds}): pass checkpoints "
+        raise SystemExit(f"the two checkpoints were trained on different maps (map seeds {seeds}): pass checkpoints "
                          "trained with the same seed, so that both maps are the one drawn")
     for name, (cfg, *_rest) in agents.items():
         if cfg.method != name:

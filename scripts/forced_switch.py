@@ -60,7 +60,7 @@ def main(argv=None) -> None:
     d["collector"]["frames_per_batch"] = a.num_envs  # unused here; the config check wants a multiple
     cfg = from_dict(d)
     for k in a.forced:
-        env = make_env_for(cfg, a.num_envs, a.test_seed, map_seed=cfg.seed)
+        env = make_env_for(cfg, a.num_envs, a.test_seed, map_seed=cfg.training_map_seed)
         models = build_models(cfg, env)
         load_models(models, state, a.checkpoint)
         policy = sampling_policy(forced(env, models.policy, k, a.confidence))  # the agent's draws sampled

@@ -98,7 +98,7 @@ def main(argv=None) -> None:
     d["loss"]["lmbda"] = 1.0
     cfg = from_dict(d)
     torch.manual_seed(a.seed)
-    env = make_env_for(cfg, a.num_envs, a.seed, map_seed=cfg.seed)
+    env = make_env_for(cfg, a.num_envs, a.seed, map_seed=cfg.training_map_seed)
     models = build_models(cfg, env)
     load_models(models, state, a.checkpoint)
     td = _audit.rollout_advantages(cfg, models, env, a.steps)
@@ -111,7 +111,7 @@ def main(argv=None) -> None:
         with torch.no_grad():
             for p_, x in zip(actor_parameters(models), params):
                 p_.copy_(x)
-        eval_env = make_env_for(cfg, 64, a.test_seed, map_seed=cfg.seed)
+        eval_env = make_env_for(cfg, 64, a.test_seed, map_seed=cfg.training_map_seed)
         s = evaluate(eval_env, sampling_policy(models.policy), a.episodes, gamma=cfg.loss.gamma,
                      discount=cfg.loss.discount, seed=a.test_seed)
         eval_env.close()
@@ -134,7 +134,7 @@ def one_ppo_update(a, state, start, grads, norm, score) -> dict:
     cfg = from_dict(state["config"])
     cfg = replace(cfg, env=replace(cfg.env, num_envs=a.update_envs),
                   collector=replace(cfg.collector, async_collection=False))
-    env = make_env_for(cfg, cfg.env.num_envs, a.seed + 1, map_seed=cfg.seed)
+    env = make_env_for(cfg, cfg.env.num_envs, a.seed + 1, map_seed=cfg.training_map_seed)
     models = build_models(cfg, env)
     load_models(models, state, a.checkpoint)
     learners = tm._make_learners(cfg, models)

@@ -100,7 +100,7 @@ def main(argv=None) -> None:
     cfg = from_dict(compose_recipe(RECIPES, "config_grid", args.overrides, job_name="pretrain_ltl"))
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    env = make_env_for(cfg, 1, cfg.seed + 77, map_seed=cfg.seed)
+    env = make_env_for(cfg, 1, cfg.seed + 77, map_seed=cfg.training_map_seed)
     progression = belief_transform_of(env, needed_by="pretrain_ltl_module.py")
     props = list(progression.propositions)
     models = build_models(cfg, env)  # built before any other draw: the same fresh weights as train_grid.py's

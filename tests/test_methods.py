@@ -86,14 +86,14 @@ def test_factory_defaults_are_the_env_options():
         make_grid_env(1, "ours", render="cache")  # a pipe option
 
 
-TRAINER_ENV_KEYS = {"name", "num_envs", "bonus_gate", "bonus_gate_window"}
+TRAINER_ENV_KEYS = {"name", "num_envs", "bonus_gate", "bonus_gate_window", "map_seed"}
 
 
 def test_config_defaults_are_the_env_options():
     cfg = EnvConfig()
     for f in fields(PipeOptions):
         assert getattr(cfg, f.name) == getattr(PipeOptions(), f.name), f.name
-    # the trainer's own env-group keys: the env's name and batch, and the bonus gate (the trainer drives it)
+    # the trainer's own env-group keys: the env's name and batch, the bonus gate (the trainer drives it), the map seed
     assert {f.name for f in fields(EnvConfig)} == {f.name for f in fields(PipeOptions)} | TRAINER_ENV_KEYS
 
 
@@ -107,4 +107,5 @@ def test_recipe_yaml_repeats_the_env_defaults(recipe, options):
         assert f.name in env, f"{recipe}: env.{f.name} missing"
         assert env[f.name] == want, f"{recipe}: env.{f.name} = {env[f.name]!r}, the default is {want!r}"
     assert set(env) == {f.name for f in fields(options)} | TRAINER_ENV_KEYS
-    assert (env["bonus_gate"], env["bonus_gate_window"]) == (EnvConfig().bonus_gate, EnvConfig().bonus_gate_window)
+    assert (env["bonus_gate"], env["bonus_gate_window"], env["map_seed"]) == (
+        EnvConfig().bonus_gate, EnvConfig().bonus_gate_window, EnvConfig().map_seed)

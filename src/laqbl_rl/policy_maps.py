@@ -45,15 +45,16 @@ __all__ = ["PolicyMap", "belief_after_query", "fresh_agent", "load_agent", "map_
 
 def load_agent(path, num_envs: int, seed: int, **env_overrides):
     """A checkpoint's ``(cfg, env, models, frames)``: its config, its env stack with ``num_envs`` envs on
-    the training map (``map_seed`` = the run's seed) and episodes from ``seed`` (``env_overrides``: env
-    settings, e.g. ``task_sampler="fig5"``), and its trained models (eval mode)."""
+    the training map (``map_seed`` = the run's ``training_map_seed``: env.map_seed, else its seed) and
+    episodes from ``seed`` (``env_overrides``: env settings, e.g. ``task_sampler="fig5"``), and its trained
+    models (eval mode)."""
     from .training.build import build_models, make_env_for
     from .training.checkpoint import load_checkpoint, load_models
     from .training.config import from_dict
 
     state = load_checkpoint(path)
     cfg = from_dict(state["config"])
-    env = make_env_for(cfg, num_envs, seed, map_seed=cfg.seed, **env_overrides)
+    env = make_env_for(cfg, num_envs, seed, map_seed=cfg.training_map_seed, **env_overrides)
     models = build_models(cfg, env)
     load_models(models, state, path)
     return cfg, env, models.eval(), int(state["frames"])

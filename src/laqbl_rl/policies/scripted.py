@@ -105,12 +105,17 @@ class ScriptedPolicy:
         code = -2 - self.group_of[p] if p in self.uncertain else self.index[p]
         return (self.base.event_map[i] == code).nonzero()
 
-    def _move(self, pos: torch.Tensor, cells: torch.Tensor) -> int:
+    def _offsets(self, pos: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
+        """[N,2] (row, column) steps from ``pos`` to each cell, the shorter way round on a torus."""
         h, w = self.base.event_map.shape[-2:]
         d = cells - pos
         if getattr(self.base, "toroidal", True):
             d[:, 0] = (d[:, 0] + h // 2) % h - h // 2
             d[:, 1] = (d[:, 1] + w // 2) % w - w // 2
+        return d
+
+    def _move(self, pos: torch.Tensor, cells: torch.Tensor) -> int:
+        d = self._offsets(pos, cells)
         dist = d.abs().sum(-1)
         dr, dc = d[int(dist.argmin())].tolist()
         if dr:
@@ -123,6 +128,10 @@ class ScriptedPolicy:
         """The move env i makes now, from ``pos`` (its ``agent_pos`` row), towards its target's nearest cell
         (what :meth:`__call__` writes there on a move step; for other policies' steps, e.g. guided switches)."""
         return self._move(pos, self._cells(i, self._target(i)))
+
+    def distance(self, i: int, pos: torch.Tensor) -> int:
+        """The moves :meth:`move` needs from ``pos`` to env i's target's nearest cell (0: on it)."""
+        return int(self._offsets(pos, self._cells(i, self._target(i))).abs().sum(-1).min())
 
     def __call__(self, td):
         b = td.batch_size[0]

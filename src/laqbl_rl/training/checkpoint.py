@@ -8,9 +8,9 @@ Python ``random`` states), ``frames``, ``updates`` and ``config`` (the run's con
 
 It does *not* hold the env: not the transforms' state (beliefs, LTL progression, detector draws), not
 the episodes in progress, not the collector. A resumed run re-creates the env stack from the config:
-on the same map (``map_seed`` = the run's seed) with fresh episodes from a seed derived from the update
-count (``seed + 1_000_003 * updates``), so a resumed run continues the training but is not
-step-for-step the run that was not interrupted.
+on the same map (``map_seed`` = the run's ``training_map_seed``: env.map_seed, else its seed) with fresh
+episodes from a seed derived from the update count (``seed + 1_000_003 * updates``), so a resumed run
+continues the training but is not step-for-step the run that was not interrupted.
 
 It is written to a temporary file (``checkpoint.pt.<random>.tmp``) in the same folder and moved over
 the old one with ``os.replace``, so a run killed while saving keeps its previous checkpoint intact; a
@@ -164,7 +164,7 @@ def load_policy_for_eval(path, env_name: str | None, num_envs: int, seed: int, m
 
     Every env setting (:data:`EVAL_SETTINGS`; ``render`` for the pipe) that ``options`` leaves out or
     sets to ``None`` is the checkpoint's training config's; ``env_name`` and ``method`` (``None``: the
-    checkpoint's) must match the checkpoint. The map is the training run's (``map_seed`` = its seed)
+    checkpoint's) must match the checkpoint. The map is the training run's (``map_seed`` = its ``training_map_seed``)
     unless ``map_seed`` is given; the episodes follow ``seed``, which should differ from the training
     seeds. Returns ``(env, policy, info)``; ``info["settings"]`` holds the settings used (with
     ``map_seed``) and ``info["overrides"]`` the keys that ``options`` set.
@@ -188,7 +188,7 @@ def load_policy_for_eval(path, env_name: str | None, num_envs: int, seed: int, m
     settings = {k: getattr(cfg.env, k) for k in EVAL_SETTINGS}
     if cfg.env.name == "pipe":
         settings["render"] = cfg.env.render
-    settings["map_seed"] = cfg.seed
+    settings["map_seed"] = cfg.training_map_seed
     overrides = sorted(k for k in given if k in settings)
     settings.update({k: given[k] for k in overrides})
     env = make_env_for(cfg, num_envs, seed, **{**given, **settings})

@@ -51,6 +51,9 @@ class EnvConfig(PipeOptions):
     #: collector.async_collection=false (the trainer sets the clock of the env it collects with)
     bonus_gate: float | None = None
     bonus_gate_window: int = 50  #: updates pooled by the bonus gate
+    #: the seed the fixed training map is drawn from (null: the run's ``seed``, the default); set it to train
+    #: several seeds on one map (replicates on a map, docs/reactivity_log.md). Not with new_map_each_episode
+    map_seed: int | None = None
 
 
 @dataclass
@@ -64,7 +67,13 @@ class CollectorConfig:
     #: of the episodes with a Beginner ab reading whose first moves after it the scripted reactive policy makes
     #: (those moves are left out of the action actor's PPO loss); 0: off, the paper's training
     guided_switch_prob: float = 0.0
-    guided_switch_max_moves: int = 6  #: a guided episode's guided moves: uniform in 1..this
+    guided_switch_max_moves: int = 6  #: prefix mode: a guided episode's guided moves, uniform in 1..this
+    #: ``prefix``: the script makes the first 1..guided_switch_max_moves moves after the reading; ``backward``:
+    #: all but the path's last l moves, l uniform in 0..L, where L grows linearly from 0 to
+    #: guided_switch_leave_moves over guided_switch_leave_frames frames (the chain learned from its end)
+    guided_switch_mode: str = "prefix"
+    guided_switch_leave_moves: int = 16  #: backward mode: L's final value (moves left to the agent)
+    guided_switch_leave_frames: int = 300_000  #: backward mode: the frames over which L grows to it
 
 
 @dataclass
@@ -99,6 +108,7 @@ class LossConfig:
 
 
 POLICY_LOSSES = ("clip", "kl")
+GUIDED_SWITCH_MODES = ("prefix", "backward")
 OPTIMIZERS = ("adam", "sgd")
 
 
@@ -177,6 +187,11 @@ class TrainConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
 
     @property
+    def training_map_seed(self) -> int:
+        """The seed of the fixed map the run trains on (``env.map_seed``, else ``seed``)."""
+        return self.seed if self.env.map_seed is None else self.env.map_seed
+
+    @property
     def run_name(self) -> str:
         return self.logger.exp_name or f"{self.env.name}_{self.method}_seed{self.seed}"
 
@@ -202,6 +217,15 @@ class TrainConfig:
             raise ConfigError(f"env.render={self.env.render!r}: choose live or cache")
         if self.env.name == "pipe" and self.env.new_map_each_episode:
             raise ConfigError("env.new_map_each_episode=true: the pipe env's layout is fixed")
+        if self.env.map_seed is not None:
+            if isinstance(self.env.map_seed, bool) or not isinstance(self.env.map_seed, int):
+                raise ConfigError(f"env.map_seed={self.env.map_seed!r}: an int (the fixed map's seed) or null "
+                                  "(the run's seed)")
+            if self.env.name == "pipe":
+                raise ConfigError("env.map_seed: the pipe env's layout is fixed (set env.map_seed=null)")
+            if self.env.new_map_each_episode:
+                raise ConfigError("env.map_seed fixes one training map; it cannot be combined with "
+                                  "env.new_map_each_episode=true (set env.map_seed=null)")
         if not 0.0 <= self.env.light_query_veto <= 1.0:
             raise ConfigError(f"env.light_query_veto={self.env.light_query_veto}: a belief weight in [0, 1] "
                               "(0: off, the paper's semantics; 0.5 voids readings that complete a branch below 0.5)")
@@ -274,6 +298,12 @@ class TrainConfig:
             if not 0.0 <= self.collector.guided_switch_prob <= 1.0:
                 raise ConfigError(f"collector.guided_switch_prob={self.collector.guided_switch_prob}: a probability "
                                   "in [0, 1] (0: off, the paper's training)")
+            if self.collector.guided_switch_mode not in GUIDED_SWITCH_MODES:
+                raise ConfigError(f"collector.guided_switch_mode={self.collector.guided_switch_mode!r} is unknown; "
+                                  f"choose one of {GUIDED_SWITCH_MODES}")
+            for name in ("guided_switch_leave_moves", "guided_switch_leave_frames"):
+                if getattr(self.collector, name) < 0:
+                    raise ConfigError(f"collector.{name} must be >= 0, got {getattr(self.collector, name)}")
             if self.collector.guided_switch_max_moves < 1:
                 raise ConfigError(f"collector.guided_switch_max_moves must be >= 1, got "
                                   f"{self.collector.guided_switch_max_moves}")

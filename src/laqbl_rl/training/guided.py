@@ -10,10 +10,20 @@ path to the other disjunct. A guided prefix puts it there (a restart distributio
 learning from a demonstration's states does), and the moves it then makes itself are ordinary on-policy
 samples.
 
+Two ways to size a guided episode's guidance:
+
+* ``prefix`` (``leave_max=None``): the script makes the first 1..``max_moves`` moves after the reading.
+* ``backward`` (``leave_max=L``): the script walks the switch until the agent is ``l`` moves from the other
+  disjunct's first event (``l`` uniform in 0..``L``; no guided move where the path is ``l`` moves or shorter), so
+  the agent makes the path's last ``l`` moves itself. The trainer grows ``L`` from 0 over training
+  (``collector.guided_switch_mode=backward``): the chain is learned from its end backwards, as learning from
+  a demonstration's last states first does (Salimans and Chen 2018, "Learning Montezuma's Revenge from a
+  single demonstration"), and once ``L`` passes the path's length most readings are the agent's own.
+
 :class:`GuidedSwitch` wraps the collector's policy. On every move step it lets the policy act, then, in an
 env whose belief has just become uncertain (largest weight below ``confidence``: an ab reading by the
 Beginner; an Expert's 0.95 / 0.05 is not), it draws once per episode whether to guide (probability ``prob``)
-and how many moves (uniform in 1..``max_moves``); those moves are replaced by the scripted reactive
+and how many moves (above); those moves are replaced by the scripted reactive
 policy's (:class:`~laqbl_rl.policies.ScriptedPolicy`, which knows the map) and marked ``guided`` (bool
 ``[B]``). The query policy is never guided. The trainer leaves the guided moves out of the action actor's
 decisions (:func:`~laqbl_rl.training.trainer._advantages`): to the actor they are env transitions, as the
@@ -31,27 +41,38 @@ from tensordict.nn import TensorDictModuleBase
 from .. import keys
 from ..methods import MOVE_PHASE
 
-__all__ = ["GUIDED", "GuidedSwitch"]
+__all__ = ["GUIDED", "GuidedSwitch", "leave_schedule"]
 
 GUIDED = "guided"  #: bool [B]: this step's move was made by the scripted reactive policy (a guided switch)
+
+
+def leave_schedule(frames: int, final: int, over: int) -> int:
+    """Backward mode's bound L on the moves left to the agent after ``frames`` frames: ``final * frames /
+    over`` rounded down, linear from 0 to ``final`` (reached at ``over`` frames, then kept; ``over`` 0: at once)."""
+    return final if over <= 0 or frames >= over else final * frames // over
 
 
 class GuidedSwitch(TensorDictModuleBase):
     """``policy`` (a TensorDict module writing ``action`` and ``query``) with guided switches in ``env`` (the
     in-process env it acts in: the script reads its map, agent and belief). ``prob`` in [0, 1]; a guided
     episode's moves are uniform in ``min_moves``..``max_moves`` (``0 <= min_moves <= max_moves``; equal: a
-    fixed count, as ``scripts/forced_switch.py`` uses); ``confidence`` the Beginner/Expert threshold on the
-    largest belief weight, ``seed`` the draws. ``readings`` and ``guided_moves`` count the uncertain readings
-    seen and the moves guided, over all envs."""
+    fixed count, as ``scripts/forced_switch.py`` uses), or, with ``leave_max`` (an int >= 0, which the caller
+    may change between rollouts), all but the last ``l`` moves of the scripted path, ``l`` uniform in
+    0..``leave_max`` (then ``max_moves``/``min_moves`` are unused); ``confidence`` the Beginner/Expert threshold
+    on the largest belief weight, ``seed`` the draws. ``readings`` and ``guided_moves`` count the uncertain
+    readings seen and the moves guided, over all envs."""
 
     def __init__(self, env, policy, prob: float, max_moves: int, confidence: float = 0.9, seed: int = 0,
-                 min_moves: int = 1):
+                 min_moves: int = 1, leave_max: int | None = None):
         super().__init__()
         from ..policies import ScriptedPolicy  # the policies import the methods and transforms only
 
         if not 0.0 <= prob <= 1.0 or not 0 <= min_moves <= max_moves:
             raise ValueError(f"GuidedSwitch needs prob in [0, 1] and 0 <= min_moves <= max_moves, got {prob}, "
                              f"{min_moves}, {max_moves}")
+        if leave_max is not None and leave_max < 0:
+            raise ValueError(f"GuidedSwitch needs leave_max >= 0 (moves left to the agent) or None, got {leave_max}")
+        self.leave_max = leave_max
         self.policy, self.prob, self.confidence = policy, prob, confidence
         self.min_moves, self.max_moves = min_moves, max_moves
         self.script = ScriptedPolicy(env, "reactive", confidence)
@@ -80,7 +101,11 @@ class GuidedSwitch(TensorDictModuleBase):
                 self._seen[i] = True
                 self.readings += 1
                 if self._rng.random() < self.prob:
-                    self._left[i] = self._rng.randint(self.min_moves, self.max_moves)
+                    if self.leave_max is None:
+                        self._left[i] = self._rng.randint(self.min_moves, self.max_moves)
+                    else:  # backward: the agent makes the path's last l moves
+                        path = self.script.distance(i, self.script.base.agent_pos[i])
+                        self._left[i] = max(0, path - self._rng.randint(0, self.leave_max))
             if self._left[i] > 0:
                 if action is None:
                     action, pos = td.get(keys.ACTION).clone(), self.script.base.agent_pos

@@ -34,7 +34,7 @@ from .bonus_gate import BonusGate
 from .build import AgentModels, build_models, make_env_for
 from .checkpoint import load_models, rng_state, save_checkpoint, set_rng_state, widen_critic_inputs
 from .config import TrainConfig, check_device, to_dict
-from .guided import GUIDED, GuidedSwitch
+from .guided import GUIDED, GuidedSwitch, leave_schedule
 from .run_dir import open_run
 
 __all__ = ["AgentModels", "build_models", "copy_weights_", "decision_weights", "learner_models", "make_env_for",
@@ -59,7 +59,8 @@ def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int, 
         return Collector(env, policy, frames_per_batch=fpb, total_frames=total_frames,
                          auto_register_policy_transforms=False)
     env.close()  # the worker builds its own
-    make = functools.partial(make_env_for, cfg, cfg.env.num_envs, seed, map_seed=cfg.seed, frames_done=frames_done)
+    make = functools.partial(make_env_for, cfg, cfg.env.num_envs, seed, map_seed=cfg.training_map_seed,
+                             frames_done=frames_done)
     return Collector([make], policy, num_collectors=1, sync=False, frames_per_batch=fpb,
                      total_frames=total_frames, auto_register_policy_transforms=False,
                      weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},
@@ -261,8 +262,8 @@ def train(cfg: TrainConfig) -> dict:
     frames, updates, state, run_dir, ckpt_path, logger, warm = open_run(cfg)
     torch.manual_seed(cfg.seed)
     gate = _bonus_gate(cfg, state)  # None: r~'s schedule runs on the frame count
-    # a resumed run starts fresh episodes from a seed of its own (the map stays: map_seed = cfg.seed)
-    env = make_env_for(cfg, cfg.env.num_envs, cfg.seed + 1_000_003 * updates, map_seed=cfg.seed,
+    # a resumed run starts fresh episodes from a seed of its own (the map stays: cfg.training_map_seed)
+    env = make_env_for(cfg, cfg.env.num_envs, cfg.seed + 1_000_003 * updates, map_seed=cfg.training_map_seed,
                        frames_done=frames if gate is None else gate.clock)
     models = build_models(cfg, env)  # the collector's policy, on the CPU; checkpoints are written from it
     if warm is not None:  # a plain critic's checkpoint may start a privileged one (widen_critic_inputs)
@@ -288,7 +289,8 @@ def train(cfg: TrainConfig) -> dict:
     behaviour = models.policy  # what the collector acts with: the policies, or them with guided switches
     if cfg.collector.guided_switch_prob > 0:
         behaviour = GuidedSwitch(env, models.policy, cfg.collector.guided_switch_prob,
-                                 cfg.collector.guided_switch_max_moves, seed=cfg.seed + 1_000_003 * updates)
+                                 cfg.collector.guided_switch_max_moves, seed=cfg.seed + 1_000_003 * updates,
+                                 leave_max=guided_leave_max(cfg, frames))
     collector = make_collector(cfg, env, behaviour, total, seed=cfg.seed + 1_000_003 * updates,
                                frames_done=frames)
     bar = _progress(cfg, frames)
@@ -316,6 +318,8 @@ def train(cfg: TrainConfig) -> dict:
                 set_bonus_clock(env, gate.clock)
             frames += batch.numel()
             updates += 1
+            if isinstance(behaviour, GuidedSwitch) and behaviour.leave_max is not None:  # backward: L grows
+                behaviour.leave_max = guided_leave_max(cfg, frames)
             # -- logging and checkpoints -------------------------------------------------------------
             now = time.perf_counter()
             fps = batch.numel() / (now - t_last)
@@ -332,6 +336,14 @@ def train(cfg: TrainConfig) -> dict:
         if bar is not None:
             bar.close()
     return metrics_out
+
+
+def guided_leave_max(cfg: TrainConfig, frames: int) -> int | None:
+    """GuidedSwitch's ``leave_max`` after ``frames`` frames: None in prefix mode, else the backward schedule."""
+    c = cfg.collector
+    if c.guided_switch_mode != "backward":
+        return None
+    return leave_schedule(frames, c.guided_switch_leave_moves, c.guided_switch_leave_frames)
 
 
 def learner_models(models: AgentModels, device: torch.device) -> AgentModels:
@@ -405,6 +417,8 @@ def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, c
     if GUIDED in batch.keys() and phase is not None:  # guided switches: their share of the moves
         on_move = phase == MOVE_PHASE
         out["train/guided_move_share"] = float(batch.get(GUIDED)[on_move].float().mean()) if on_move.any() else 0.0
+        if cfg is not None and cfg.collector.guided_switch_mode == "backward":  # L in effect for this batch
+            out["train/guided_leave_max"] = float(guided_leave_max(cfg, frames - batch.numel()))
     for key, terms in losses.items():
         for k, v in terms.items():
             out[f"{key}/{k}"] = v
