@@ -118,8 +118,9 @@ def _unreadable(path: Path, e: Exception) -> str:
 
 
 #: the env settings an evaluation takes from the checkpoint (the env group but its name, batch size, pipe
-#: rendering and map seed: the map is the run's ``training_map_seed``, set apart); not the training-time aids: random_start and near_uncertain_start (evaluation starts at the
-#: centre, as the paper's) and the bonus schedule and its gate (evaluation pays the final r~, env.bonus)
+#: rendering and map seed: the map is the run's ``training_map_seed``, set apart); not the training-time
+#: aids: random_start and near_uncertain_start (evaluation starts at the centre, as the paper's) and the bonus
+#: schedule and its gate (evaluation pays the final r~, env.bonus)
 TRAINING_ONLY = {"random_start": False, "near_uncertain_start": 0.0, "bonus_start": None, "bonus_anneal_frames": 0,
                  "bonus_gate": None, "bonus_gate_window": EnvConfig.bonus_gate_window}
 EVAL_SETTINGS = tuple(f.name for f in fields(EnvConfig)
