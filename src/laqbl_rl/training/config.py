@@ -218,9 +218,6 @@ class TrainConfig:
         if self.env.name == "pipe" and self.env.new_map_each_episode:
             raise ConfigError("env.new_map_each_episode=true: the pipe env's layout is fixed")
         if self.env.map_seed is not None:
-            if isinstance(self.env.map_seed, bool) or not isinstance(self.env.map_seed, int):
-                raise ConfigError(f"env.map_seed={self.env.map_seed!r}: an int (the fixed map's seed) or null "
-                                  "(the run's seed)")
             if self.env.name == "pipe":
                 raise ConfigError("env.map_seed: the pipe env's layout is fixed (set env.map_seed=null)")
             if self.env.new_map_each_episode:
