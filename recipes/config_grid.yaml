@@ -43,6 +43,11 @@ collector:
   guided_switch_mode: prefix  # prefix: the first 1..max_moves moves | backward: all but the path's last l,
   guided_switch_leave_moves: 16  # l uniform in 0..L, L from 0 to this over
   guided_switch_leave_frames: 300000  # this many frames (the chain learned from its end)
+  guided_switch_route: direct  # direct: rows, then columns | clear: round other events' cells (the agent queries)
+  guided_switch_after: beginner  # which ab readings start a guided switch: beginner | any (an Expert's too)
+  guided_approach_prob: 0.0  # the share of episodes whose walk to the ab cell a script makes, but its last l
+  guided_approach_leave_moves: 8  # moves, l uniform in 0..L_a, L_a from 0 to this over
+  guided_approach_leave_frames: 300000  # this many frames: README "Guided switches"
 
 loss:
   gamma: 0.99            # per own decision of each actor (discount); LTL2Action 0.94 (README, "The objective check")

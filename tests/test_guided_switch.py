@@ -97,7 +97,7 @@ def test_guided_switches_are_checked_at_the_door():
             from_dict({"collector": {"async_collection": False, "guided_switch_prob": bad}})
     with pytest.raises(ConfigError, match="guided_switch_max_moves must be >= 1"):
         from_dict({"collector": {"async_collection": False, "guided_switch_prob": 0.5, "guided_switch_max_moves": 0}})
-    with pytest.raises(ConfigError, match="needs collector.async_collection=false"):
+    with pytest.raises(ConfigError, match="need collector.async_collection=false"):
         from_dict({"collector": {"guided_switch_prob": 0.5}})
     with pytest.raises(ConfigError, match="has no belief"):
         from_dict({"method": "ltl2action", "collector": {"async_collection": False, "guided_switch_prob": 0.5}})

@@ -13,6 +13,13 @@ the truth. They query only on the cell whose event they are heading for.
                  >= ``confidence``, default 0.9: the Expert), else avoid: 0.5 * 1.33 + 0.5 * 1.0 = 1.165
 ===============  =======================================================================================
 
+Routes (``route``): ``direct`` (the default) walks the rows first, then the columns, to the target's nearest
+cell, over whatever lies between (the script queries only its target, so crossing another event's cell changes
+nothing for it); ``clear`` walks a shortest path whose cells carry no event but the target's (breadth-first
+search; ``direct`` where no such path exists; the same moves as ``direct`` wherever its path is clear). For an
+agent whose moves a script makes (:mod:`~laqbl_rl.training.guided`), the agent's own query policy still runs
+on every cell walked, so ``clear`` keeps it off cells whose query could end the episode.
+
 The env stack must be LAQBL's (``QueryTurns`` with a query policy, or ``QueryTurns(query_policy=False)``
 for which the query decision is ignored); the base env must expose ``event_map`` [B,H,W] (proposition
 index per cell, -1 empty, <= -2 uncertain group), ``agent_pos`` [B,2], ``propositions``,
@@ -29,9 +36,11 @@ from ..ltl import Formula
 from ..methods import MOVE_PHASE, QUERY_PHASE
 from ..transforms import belief_transform_of
 
-__all__ = ["SCRIPTED_POLICIES", "ScriptedPolicy", "sequences"]
+__all__ = ["ROUTES", "SCRIPTED_POLICIES", "ScriptedPolicy", "sequences"]
 
 SCRIPTED_POLICIES = ("through", "avoid", "reactive")
+ROUTES = ("direct", "clear")  #: how the script walks to its target (module docstring)
+_STEPS = ((UP, -1, 0), (RIGHT, 0, 1), (DOWN, 1, 0), (LEFT, 0, -1))
 
 
 def _disjuncts(f: Formula) -> list[Formula]:
@@ -66,11 +75,15 @@ class ScriptedPolicy:
         env: the TransformedEnv built by ``make_grid_env`` / ``make_pipe_env``.
         behaviour: ``through`` | ``avoid`` | ``reactive``.
         confidence: the reactive policy's threshold on the largest belief after the ab query.
+        route: ``direct`` | ``clear`` (module docstring).
     """
 
-    def __init__(self, env, behaviour: str, confidence: float = 0.9):
+    def __init__(self, env, behaviour: str, confidence: float = 0.9, route: str = "direct"):
         if behaviour not in SCRIPTED_POLICIES:
             raise ValueError(f"unknown scripted policy {behaviour!r}; choose one of {SCRIPTED_POLICIES}")
+        if route not in ROUTES:
+            raise ValueError(f"unknown route {route!r}; choose one of {ROUTES}")
+        self.route = route
         self.env = env
         self.behaviour = behaviour
         self.confidence = confidence
@@ -114,7 +127,7 @@ class ScriptedPolicy:
             d[:, 1] = (d[:, 1] + w // 2) % w - w // 2
         return d
 
-    def _move(self, pos: torch.Tensor, cells: torch.Tensor) -> int:
+    def _direct_move(self, pos: torch.Tensor, cells: torch.Tensor) -> int:
         d = self._offsets(pos, cells)
         dist = d.abs().sum(-1)
         dr, dc = d[int(dist.argmin())].tolist()
@@ -124,14 +137,64 @@ class ScriptedPolicy:
             return RIGHT if dc > 0 else LEFT
         return UP  # already there (a move step): step off and come back is never needed by the tasks
 
+    def _neighbour(self, r: int, c: int, dr: int, dc: int) -> tuple[int, int] | None:
+        h, w = self.base.event_map.shape[-2:]
+        r, c = r + dr, c + dc
+        if getattr(self.base, "toroidal", True):
+            return r % h, c % w
+        return (r, c) if 0 <= r < h and 0 <= c < w else None
+
+    def _clear_distances(self, i: int, cells: torch.Tensor) -> list[list[int | None]]:
+        """Breadth-first moves from each cell to the nearest of ``cells`` over cells without an event (the
+        targets excepted); None where no such path exists."""
+        em = self.base.event_map[i].tolist()
+        h, w = len(em), len(em[0])
+        dist: list[list[int | None]] = [[None] * w for _ in range(h)]
+        frontier = [tuple(rc) for rc in cells.tolist()]
+        for r, c in frontier:
+            dist[r][c] = 0
+        while frontier:
+            nxt = []
+            for r, c in frontier:
+                for _, dr, dc in _STEPS:
+                    n = self._neighbour(r, c, dr, dc)
+                    if n is not None and dist[n[0]][n[1]] is None and em[n[0]][n[1]] == -1:
+                        dist[n[0]][n[1]] = dist[r][c] + 1
+                        nxt.append(n)
+            frontier = nxt
+        return dist
+
+    def _clear_step(self, i: int, pos: torch.Tensor, cells: torch.Tensor) -> tuple[int, int] | None:
+        """(move, moves to go) of the ``clear`` route from ``pos``, or None where it has no path (or is there)."""
+        if bool((cells == pos).all(-1).any()):
+            return None
+        dist = self._clear_distances(i, cells)
+        direct = self._direct_move(pos, cells)
+        best = None
+        r, c = pos.tolist()
+        for move, dr, dc in sorted(_STEPS, key=lambda s: s[0] != direct):  # ties: the direct move
+            n = self._neighbour(r, c, dr, dc)
+            if n is not None and dist[n[0]][n[1]] is not None and (best is None or dist[n[0]][n[1]] < best[1]):
+                best = (move, dist[n[0]][n[1]])
+        return None if best is None else (best[0], best[1] + 1)
+
+    def _move(self, i: int, pos: torch.Tensor, cells: torch.Tensor) -> int:
+        step = self._clear_step(i, pos, cells) if self.route == "clear" else None
+        return self._direct_move(pos, cells) if step is None else step[0]
+
     def move(self, i: int, pos: torch.Tensor) -> int:
-        """The move env i makes now, from ``pos`` (its ``agent_pos`` row), towards its target's nearest cell
-        (what :meth:`__call__` writes there on a move step; for other policies' steps, e.g. guided switches)."""
-        return self._move(pos, self._cells(i, self._target(i)))
+        """The move env i makes now, from ``pos`` (its ``agent_pos`` row), towards its target's nearest cell by
+        the policy's route (what :meth:`__call__` writes there on a move step; for other policies' steps, e.g.
+        guided switches)."""
+        return self._move(i, pos, self._cells(i, self._target(i)))
 
     def distance(self, i: int, pos: torch.Tensor) -> int:
         """The moves :meth:`move` needs from ``pos`` to env i's target's nearest cell (0: on it)."""
-        return int(self._offsets(pos, self._cells(i, self._target(i))).abs().sum(-1).min())
+        cells = self._cells(i, self._target(i))
+        step = self._clear_step(i, pos, cells) if self.route == "clear" else None
+        if step is not None:
+            return step[1]
+        return int(self._offsets(pos, cells).abs().sum(-1).min())
 
     def __call__(self, td):
         b = td.batch_size[0]
@@ -146,7 +209,7 @@ class ScriptedPolicy:
             if phase[i] == QUERY_PHASE:
                 query[i] = int(here)
             else:
-                action[i] = self._move(pos[i], cells) if not here else 0
+                action[i] = self._move(i, pos[i], cells) if not here else 0
         td.set(keys.ACTION, torch.tensor(action))
         if keys.QUERY in self.env.action_keys:
             td.set(keys.QUERY, torch.tensor(query))

@@ -74,6 +74,18 @@ class CollectorConfig:
     guided_switch_mode: str = "prefix"
     guided_switch_leave_moves: int = 16  #: backward mode: L's final value (moves left to the agent)
     guided_switch_leave_frames: int = 300_000  #: backward mode: the frames over which L grows to it
+    #: how the script walks: ``direct`` (rows, then columns, over any cell) | ``clear`` (round every cell with an
+    #: event but the target's: the agent's query policy runs on each cell walked; policies.scripted)
+    guided_switch_route: str = "direct"
+    #: which ab readings start a guided switch: ``beginner`` (largest weight below 0.9) | ``any`` (an Expert's
+    #: too: the script then walks the favoured branch, the reactive policy's continuation)
+    guided_switch_after: str = "beginner"
+    #: guided approaches (training.guided): the share of episodes whose walk to the nearest ab cell the script
+    #: makes, all but its last l moves, l uniform in 0..L_a, L_a growing linearly from 0 to
+    #: guided_approach_leave_moves over guided_approach_leave_frames frames; 0: off
+    guided_approach_prob: float = 0.0
+    guided_approach_leave_moves: int = 8
+    guided_approach_leave_frames: int = 300_000
 
 
 @dataclass
@@ -109,6 +121,8 @@ class LossConfig:
 
 POLICY_LOSSES = ("clip", "kl")
 GUIDED_SWITCH_MODES = ("prefix", "backward")
+GUIDED_AFTER = ("beginner", "any")  #: training.guided.GUIDED_AFTER
+GUIDED_ROUTES = ("direct", "clear")  #: policies.scripted.ROUTES (config stays free of the policies' imports)
 OPTIMIZERS = ("adam", "sgd")
 
 
@@ -291,26 +305,36 @@ class TrainConfig:
             if self.env.bonus_gate_window < 1:
                 raise ConfigError(f"env.bonus_gate_window (updates pooled) must be >= 1, got "
                                   f"{self.env.bonus_gate_window}")
-        if self.collector.guided_switch_prob:
-            if not 0.0 <= self.collector.guided_switch_prob <= 1.0:
-                raise ConfigError(f"collector.guided_switch_prob={self.collector.guided_switch_prob}: a probability "
-                                  "in [0, 1] (0: off, the paper's training)")
+        if self.collector.guided_switch_prob or self.collector.guided_approach_prob:
+            for name in ("guided_switch_prob", "guided_approach_prob"):
+                if not 0.0 <= getattr(self.collector, name) <= 1.0:
+                    raise ConfigError(f"collector.{name}={getattr(self.collector, name)}: a probability in [0, 1] "
+                                      "(0: off, the paper's training)")
             if self.collector.guided_switch_mode not in GUIDED_SWITCH_MODES:
                 raise ConfigError(f"collector.guided_switch_mode={self.collector.guided_switch_mode!r} is unknown; "
                                   f"choose one of {GUIDED_SWITCH_MODES}")
-            for name in ("guided_switch_leave_moves", "guided_switch_leave_frames"):
+            if self.collector.guided_switch_route not in GUIDED_ROUTES:
+                raise ConfigError(f"collector.guided_switch_route={self.collector.guided_switch_route!r} is "
+                                  f"unknown; choose one of {GUIDED_ROUTES}")
+            if self.collector.guided_switch_after not in GUIDED_AFTER:
+                raise ConfigError(f"collector.guided_switch_after={self.collector.guided_switch_after!r} is "
+                                  f"unknown; choose one of {GUIDED_AFTER}")
+            for name in ("guided_switch_leave_moves", "guided_switch_leave_frames", "guided_approach_leave_moves",
+                         "guided_approach_leave_frames"):
                 if getattr(self.collector, name) < 0:
                     raise ConfigError(f"collector.{name} must be >= 0, got {getattr(self.collector, name)}")
             if self.collector.guided_switch_max_moves < 1:
                 raise ConfigError(f"collector.guided_switch_max_moves must be >= 1, got "
                                   f"{self.collector.guided_switch_max_moves}")
             if self.collector.async_collection:
-                raise ConfigError("collector.guided_switch_prob > 0 needs collector.async_collection=false: the "
+                raise ConfigError("guided switches or approaches (collector.guided_switch_prob or "
+                                  "guided_approach_prob > 0) need collector.async_collection=false: the "
                                   "scripted moves read the env the trainer collects with, which a worker "
                                   "process's copy is not")
             if self.method != "ours":
-                raise ConfigError(f"collector.guided_switch_prob > 0 guides the switch after a Beginner reading "
-                                  f"of the belief; method={self.method!r} has no belief (use method=ours)")
+                raise ConfigError(f"guided switches and approaches (collector.guided_switch_prob or "
+                                  f"guided_approach_prob > 0) read the agent's belief; method={self.method!r} "
+                                  "has no belief (use method=ours)")
         for name, value in (("env.max_support", self.env.max_support), ("env.max_steps", self.env.max_steps)):
             if value < 1:
                 raise ConfigError(f"{name} must be >= 1, got {value}")

@@ -1,5 +1,6 @@
-"""Guided switches (beyond the paper, a training aid for issue #8): the scripted reactive policy makes the
-first moves of some switches after a Beginner reading, and PPO learns from the agent's own moves after them.
+"""Guided switches and approaches (beyond the paper, a training aid for issue #8): the scripted reactive policy
+makes the first moves of some switches after a Beginner reading (and, optionally, of the walk to the ab cell and
+of the continuation after an Expert's reading), and PPO learns from the agent's own moves after them.
 
 Why: ``scripts/forced_switch.py`` finds that an agent which follows the Expert's reading does not carry a switch
 through once started: with the first 1 / 2 / 3 / 5 moves after a Beginner reading made for it, it completes
@@ -19,6 +20,22 @@ Two ways to size a guided episode's guidance:
   (``collector.guided_switch_mode=backward``): the chain is learned from its end backwards, as learning from
   a demonstration's last states first does (Salimans and Chen 2018, "Learning Montezuma's Revenge from a
   single demonstration"), and once ``L`` passes the path's length most readings are the agent's own.
+
+Guided approaches (``approach_prob`` > 0, ``collector.guided_approach_prob``): the same backward guidance for
+the walk to the ab cell, for an agent that has settled on the other disjunct before it learned what a query
+there is worth (on rung 1, six of fourteen maps' seeds: docs/reactivity_log.md). At an episode's start, with
+probability ``approach_prob``, the script walks towards the nearest ab cell until the agent is ``l`` moves from
+it (``l`` uniform in 0..``approach_leave_max``, which the trainer grows from 0 as ``L``); the agent then moves,
+and its query policy decides, itself. A Beginner reading after it may start a guided switch as above.
+
+``after="any"`` (default ``beginner``) guides after an Expert's reading as well (largest weight below 1: the
+script then walks the branch the reading favours, the reactive policy's continuation), so that with the
+approaches every stage of the scripted reactive episode is guided backward; prefix and backward sizes apply
+alike, ``prob`` to every reading.
+
+``route`` is the script's (:class:`~laqbl_rl.policies.ScriptedPolicy`): ``clear`` walks round every cell with an
+event but the target's, since the agent's query policy runs on each cell the script walks and a query on
+another disjunct's cell may end the episode.
 
 :class:`GuidedSwitch` wraps the collector's policy. On every move step it lets the policy act, then, in an
 env whose belief has just become uncertain (largest weight below ``confidence``: an ab reading by the
@@ -41,8 +58,10 @@ from tensordict.nn import TensorDictModuleBase
 from .. import keys
 from ..methods import MOVE_PHASE
 
-__all__ = ["GUIDED", "GuidedSwitch", "leave_schedule"]
+__all__ = ["GUIDED", "GUIDED_AFTER", "GuidedSwitch", "leave_schedule"]
 
+GUIDED_AFTER = ("beginner", "any")  #: which ab readings start a guided switch
+_READ = 1.0 - 1e-4  #: below this largest belief weight, an ab reading has split the belief (Expert 0.95 / 0.05)
 GUIDED = "guided"  #: bool [B]: this step's move was made by the scripted reactive policy (a guided switch)
 
 
@@ -59,11 +78,15 @@ class GuidedSwitch(TensorDictModuleBase):
     fixed count, as ``scripts/forced_switch.py`` uses), or, with ``leave_max`` (an int >= 0, which the caller
     may change between rollouts), all but the last ``l`` moves of the scripted path, ``l`` uniform in
     0..``leave_max`` (then ``max_moves``/``min_moves`` are unused); ``confidence`` the Beginner/Expert threshold
-    on the largest belief weight, ``seed`` the draws. ``readings`` and ``guided_moves`` count the uncertain
-    readings seen and the moves guided, over all envs."""
+    on the largest belief weight, ``seed`` the draws; ``approach_prob`` in [0, 1] and ``approach_leave_max`` >= 0
+    (which the caller may change between rollouts) the guided approaches, ``route`` the script's route (module
+    docstring), ``after`` which readings start a switch (``beginner`` | ``any``, module docstring). The
+    counters ``readings``, ``approaches`` and ``guided_moves`` count the readings seen (of that kind), the
+    episodes with a guided approach and the moves guided, over all envs."""
 
     def __init__(self, env, policy, prob: float, max_moves: int, confidence: float = 0.9, seed: int = 0,
-                 min_moves: int = 1, leave_max: int | None = None):
+                 min_moves: int = 1, leave_max: int | None = None, approach_prob: float = 0.0,
+                 approach_leave_max: int = 0, route: str = "direct", after: str = "beginner"):
         super().__init__()
         from ..policies import ScriptedPolicy  # the policies import the methods and transforms only
 
@@ -72,17 +95,25 @@ class GuidedSwitch(TensorDictModuleBase):
                              f"{min_moves}, {max_moves}")
         if leave_max is not None and leave_max < 0:
             raise ValueError(f"GuidedSwitch needs leave_max >= 0 (moves left to the agent) or None, got {leave_max}")
+        if not 0.0 <= approach_prob <= 1.0 or approach_leave_max < 0:
+            raise ValueError(f"GuidedSwitch needs approach_prob in [0, 1] and approach_leave_max >= 0, got "
+                             f"{approach_prob}, {approach_leave_max}")
+        if after not in GUIDED_AFTER:
+            raise ValueError(f"GuidedSwitch after={after!r} is unknown; choose one of {GUIDED_AFTER}")
+        self.threshold = confidence if after == "beginner" else _READ
         self.leave_max = leave_max
+        self.approach_prob, self.approach_leave_max = approach_prob, approach_leave_max
         self.policy, self.prob, self.confidence = policy, prob, confidence
         self.min_moves, self.max_moves = min_moves, max_moves
-        self.script = ScriptedPolicy(env, "reactive", confidence)
+        self.script = ScriptedPolicy(env, "reactive", confidence, route=route)
         self.in_keys = list(dict.fromkeys([*policy.in_keys, keys.PHASE, keys.STEP_COUNT, keys.BELIEF_WEIGHTS]))
         self.out_keys = [*policy.out_keys, GUIDED]
         b = env.batch_size[0]
         self._left = [0] * b  # guided moves still to make, per env
         self._seen = [False] * b  # this episode's uncertain reading has been seen
+        self._approach: list[int | None] = [None] * b  # a guided approach's l, until its first move step
         self._rng = random.Random(seed)
-        self.readings = self.guided_moves = 0
+        self.readings = self.approaches = self.guided_moves = 0
 
     def forward(self, td):
         td = self.policy(td)
@@ -90,13 +121,19 @@ class GuidedSwitch(TensorDictModuleBase):
         guided = torch.zeros(b, dtype=torch.bool)
         move = (td.get(keys.PHASE).reshape(b) == MOVE_PHASE).tolist()
         fresh = (td.get(keys.STEP_COUNT).reshape(b) == 0).tolist()
-        uncertain = (td.get(keys.BELIEF_WEIGHTS).max(-1).values < self.confidence).reshape(b).tolist()
+        uncertain = (td.get(keys.BELIEF_WEIGHTS).max(-1).values < self.threshold).reshape(b).tolist()
         action = None
         for i in range(b):
             if fresh[i]:
-                self._left[i], self._seen[i] = 0, False
+                self._left[i], self._seen[i], self._approach[i] = 0, False, None
+                if self.approach_prob > 0 and self._rng.random() < self.approach_prob:
+                    self._approach[i] = self._rng.randint(0, self.approach_leave_max)
+                    self.approaches += 1
             if not move[i]:
                 continue
+            if self._approach[i] is not None:  # the episode's first move step: the walk to the ab cell
+                path = self.script.distance(i, self.script.base.agent_pos[i])
+                self._left[i], self._approach[i] = max(0, path - self._approach[i]), None
             if uncertain[i] and not self._seen[i]:
                 self._seen[i] = True
                 self.readings += 1

@@ -287,10 +287,13 @@ def train(cfg: TrainConfig) -> dict:
         return metrics_out
     total = math.ceil(remaining / cfg.collector.frames_per_batch) * cfg.collector.frames_per_batch
     behaviour = models.policy  # what the collector acts with: the policies, or them with guided switches
-    if cfg.collector.guided_switch_prob > 0:
+    if cfg.collector.guided_switch_prob > 0 or cfg.collector.guided_approach_prob > 0:
         behaviour = GuidedSwitch(env, models.policy, cfg.collector.guided_switch_prob,
                                  cfg.collector.guided_switch_max_moves, seed=cfg.seed + 1_000_003 * updates,
-                                 leave_max=guided_leave_max(cfg, frames))
+                                 leave_max=guided_leave_max(cfg, frames),
+                                 approach_prob=cfg.collector.guided_approach_prob,
+                                 approach_leave_max=guided_approach_leave_max(cfg, frames),
+                                 route=cfg.collector.guided_switch_route, after=cfg.collector.guided_switch_after)
     collector = make_collector(cfg, env, behaviour, total, seed=cfg.seed + 1_000_003 * updates,
                                frames_done=frames)
     bar = _progress(cfg, frames)
@@ -318,8 +321,9 @@ def train(cfg: TrainConfig) -> dict:
                 set_bonus_clock(env, gate.clock)
             frames += batch.numel()
             updates += 1
-            if isinstance(behaviour, GuidedSwitch) and behaviour.leave_max is not None:  # backward: L grows
+            if isinstance(behaviour, GuidedSwitch):  # backward: L (and the approaches' L_a) grow
                 behaviour.leave_max = guided_leave_max(cfg, frames)
+                behaviour.approach_leave_max = guided_approach_leave_max(cfg, frames)
             # -- logging and checkpoints -------------------------------------------------------------
             now = time.perf_counter()
             fps = batch.numel() / (now - t_last)
@@ -344,6 +348,12 @@ def guided_leave_max(cfg: TrainConfig, frames: int) -> int | None:
     if c.guided_switch_mode != "backward":
         return None
     return leave_schedule(frames, c.guided_switch_leave_moves, c.guided_switch_leave_frames)
+
+
+def guided_approach_leave_max(cfg: TrainConfig, frames: int) -> int:
+    """GuidedSwitch's ``approach_leave_max`` (L_a) after ``frames`` frames: the approaches' backward schedule."""
+    c = cfg.collector
+    return leave_schedule(frames, c.guided_approach_leave_moves, c.guided_approach_leave_frames)
 
 
 def learner_models(models: AgentModels, device: torch.device) -> AgentModels:
@@ -419,6 +429,8 @@ def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, c
         out["train/guided_move_share"] = float(batch.get(GUIDED)[on_move].float().mean()) if on_move.any() else 0.0
         if cfg is not None and cfg.collector.guided_switch_mode == "backward":  # L in effect for this batch
             out["train/guided_leave_max"] = float(guided_leave_max(cfg, frames - batch.numel()))
+        if cfg is not None and cfg.collector.guided_approach_prob > 0:  # L_a in effect for this batch
+            out["train/guided_approach_leave_max"] = float(guided_approach_leave_max(cfg, frames - batch.numel()))
     for key, terms in losses.items():
         for k, v in terms.items():
             out[f"{key}/{k}"] = v
