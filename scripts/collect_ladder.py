@@ -21,6 +21,8 @@ from pathlib import Path
 
 KEYS = ("return_mean", "reactivity_accuracy", "reactivity", "success_rate", "discounted_return_mean",
         "expert/through_after_ab", "beginner/switched_after_ab", "end/wrong_branch")
+GUIDED_KEYS = ("guided_switch_prob", "guided_switch_mode", "guided_switch_leave_moves", "guided_switch_route",
+               "guided_switch_after", "guided_approach_prob", "guided_approach_leave_moves")
 NAME = re.compile(r"ladder_?(?P<tag>[^/]*)/ladder(?P<rung>[123])_(?P<method>[a-z0-9_]+)_seed(?P<seed>\d+)\.eval\.json$")
 
 
@@ -61,6 +63,8 @@ def main(argv=None) -> int:
                "bonus_gate": cfg.get("env", {}).get("bonus_gate"),
                "query_normalize_advantage": cfg.get("loss", {}).get("query_normalize_advantage"),
                "top_branch_feature": cfg.get("model", {}).get("top_branch_feature"),
+               # the guided walks (training.guided; absent from older runs' configs: None)
+               **{k: cfg.get("collector", {}).get(k) for k in GUIDED_KEYS},
                # the evaluated checkpoint's frames (evaluations before that key: the run's budget)
                "frames": ev.get("checkpoint_frames", cfg.get("collector", {}).get("total_frames")),
                **{k: ev.get(k) for k in KEYS}}
