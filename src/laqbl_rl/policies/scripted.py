@@ -31,7 +31,7 @@ from __future__ import annotations
 import torch
 
 from .. import keys
-from ..envs.cells import DOWN, LEFT, RIGHT, UP
+from ..envs.cells import DOWN, EMPTY, LEFT, MOVES, NUM_MOVES, RIGHT, UP
 from ..ltl import Formula
 from ..methods import MOVE_PHASE, QUERY_PHASE
 from ..transforms import belief_transform_of
@@ -40,7 +40,7 @@ __all__ = ["ROUTES", "SCRIPTED_POLICIES", "ScriptedPolicy", "sequences"]
 
 SCRIPTED_POLICIES = ("through", "avoid", "reactive")
 ROUTES = ("direct", "clear")  #: how the script walks to its target (module docstring)
-_STEPS = ((UP, -1, 0), (RIGHT, 0, 1), (DOWN, 1, 0), (LEFT, 0, -1))
+_STEPS = tuple((move, *MOVES[move]) for move in range(NUM_MOVES))  #: (move, d_row, d_col) of the four moves
 
 
 def _disjuncts(f: Formula) -> list[Formula]:
@@ -158,7 +158,7 @@ class ScriptedPolicy:
             for r, c in frontier:
                 for _, dr, dc in _STEPS:
                     n = self._neighbour(r, c, dr, dc)
-                    if n is not None and dist[n[0]][n[1]] is None and em[n[0]][n[1]] == -1:
+                    if n is not None and dist[n[0]][n[1]] is None and em[n[0]][n[1]] == EMPTY:
                         dist[n[0]][n[1]] = dist[r][c] + 1
                         nxt.append(n)
             frontier = nxt
