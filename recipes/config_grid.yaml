@@ -45,6 +45,7 @@ collector:
   guided_switch_leave_frames: 300000  # this many frames (the chain learned from its end)
   guided_switch_route: direct  # direct: rows, then columns | clear: round other events' cells (the agent queries)
   guided_switch_after: beginner  # which ab readings start a guided switch: beginner | any (an Expert's too)
+  guided_switch_leave_from: event  # backward l counts moves to: event (the next one) | goal (the disjunct's end)
   guided_approach_prob: 0.0  # the share of episodes whose walk to the ab cell a script makes, but its last l
   guided_approach_leave_moves: 8  # moves, l uniform in 0..L_a, L_a from 0 to this over
   guided_approach_leave_frames: 300000  # this many frames: README "Guided switches"

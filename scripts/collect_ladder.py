@@ -22,7 +22,8 @@ from pathlib import Path
 KEYS = ("return_mean", "reactivity_accuracy", "reactivity", "success_rate", "discounted_return_mean",
         "expert/through_after_ab", "beginner/switched_after_ab", "end/wrong_branch")
 GUIDED_KEYS = ("guided_switch_prob", "guided_switch_mode", "guided_switch_leave_moves", "guided_switch_route",
-               "guided_switch_after", "guided_approach_prob", "guided_approach_leave_moves")
+               "guided_switch_after", "guided_switch_leave_from", "guided_approach_prob",
+               "guided_approach_leave_moves")
 NAME = re.compile(r"ladder_?(?P<tag>[^/]*)/ladder(?P<rung>[123])_(?P<method>[a-z0-9_]+)_seed(?P<seed>\d+)\.eval\.json$")
 
 

@@ -39,3 +39,21 @@ def test_forcing_the_whole_switch_turns_through_into_the_switch():
     assert alone["beginner/switched_after_ab"] == 0.0 and alone["end/wrong_branch"] > 0.2
     assert policy.guided_moves > policy.readings
     assert forced["end/wrong_branch"] == 0.0
+
+
+def test_backward_goal_at_l0_is_the_whole_switch_and_event_stops_at_the_next_event():
+    """``--backward goal --forced 0``: every move after the reading is the script's, to ``l`` and on to ``c``, as
+    ``--forced 1000`` (the same return); ``--backward event --forced 0`` stops at ``l``, so it guides fewer moves
+    per reading."""
+    env = make_grid_env(8, "ours", 3, p_expert=0.0, query_failure_prob=0.0, depth="2")
+    script = load_script("forced_switch")
+    out = {}
+    for name, args in (("goal", (0, 0.9, "direct", "goal")), ("event", (0, 0.9, "direct", "event")),
+                       ("whole", (1000, 0.9))):
+        policy = script.forced(env, ScriptedPolicy(env, "reactive"), *args)
+        out[name] = policy, evaluate(env, policy, 24, seed=5)
+    env.close()
+    assert out["goal"][1]["return_mean"] == out["whole"][1]["return_mean"]
+    goal, event = out["goal"][0], out["event"][0]
+    assert goal.readings >= 24 and event.readings >= 24
+    assert event.guided_moves / event.readings < goal.guided_moves / goal.readings

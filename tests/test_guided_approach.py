@@ -173,9 +173,10 @@ def test_after_any_guides_the_expert_readings_continuation_too(monkeypatch):
     after="beginner" guides none of them, and the agent completes l. A bad value is refused."""
     from laqbl_rl.policies.scripted import ROUTES
     from laqbl_rl.training import config as config_module
-    from laqbl_rl.training.guided import GUIDED_AFTER
+    from laqbl_rl.training.guided import GUIDED_AFTER, GUIDED_LEAVE_FROM
 
     assert config_module.GUIDED_AFTER == GUIDED_AFTER and config_module.GUIDED_ROUTES == ROUTES
+    assert config_module.GUIDED_LEAVE_FROM == GUIDED_LEAVE_FROM
     for after, expect_guided in (("any", True), ("beginner", False)):
         env = make_grid_env(8, "ours", 3, map_seed=13, task_sampler="fig5", p_expert=1.0, query_failure_prob=0.0)
         agent = ScriptedPolicy(env, "reactive", confidence=0.99)  # queries the ab cell, then heads for l

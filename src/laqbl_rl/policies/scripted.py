@@ -84,6 +84,7 @@ class ScriptedPolicy:
         if route not in ROUTES:
             raise ValueError(f"unknown route {route!r}; choose one of {ROUTES}")
         self.route = route
+        self._bfs_cache: dict = {}  # _clear_distances' results
         self.env = env
         self.behaviour = behaviour
         self.confidence = confidence
@@ -100,6 +101,12 @@ class ScriptedPolicy:
     # -- planning ----------------------------------------------------------------------------------
     def _target(self, i: int) -> str:
         """The proposition env i heads for next."""
+        return self.plan(i)[0]
+
+    def plan(self, i: int) -> tuple[str, ...]:
+        """The events env i heads for, in order, from its belief now: its target first, then the rest of the
+        disjunct it means to complete (before an ab reading: through the uncertain disjunct's shortest sequence,
+        whose first event is an ab cell's)."""
         ep = self.belief.episodes[i]
         branches = ep.belief.branches()  # sorted by decreasing belief
         psi, u, w = branches[0]
@@ -109,10 +116,10 @@ class ScriptedPolicy:
         confident = not started or w >= self.confidence
         go_through = self.behaviour == "through" or (self.behaviour == "reactive" and confident)
         if self.behaviour == "avoid" or not go_through:
-            return min(others, key=len)[0]
+            return min(others, key=len)
         if started:
-            return min(started, key=len)[0]
-        return min(u_seqs, key=len)[0]  # an ab event: go to an ab cell and query
+            return min(started, key=len)
+        return min(u_seqs, key=len)  # an ab event first: go to an ab cell and query
 
     def _cells(self, i: int, p: str) -> torch.Tensor:
         code = -2 - self.group_of[p] if p in self.uncertain else self.index[p]
@@ -146,8 +153,19 @@ class ScriptedPolicy:
 
     def _clear_distances(self, i: int, cells: torch.Tensor) -> list[list[int | None]]:
         """Breadth-first moves from each cell to the nearest of ``cells`` over cells without an event (the
-        targets excepted); None where no such path exists."""
-        em = self.base.event_map[i].tolist()
+        targets excepted); None where no such path exists. Remembered per (map, targets, borders): a map is
+        fixed for many moves, and guided walks ask at each of them."""
+        grid = self.base.event_map[i]
+        key = (grid.cpu().numpy().tobytes(), tuple(grid.shape), tuple(map(tuple, cells.tolist())),
+               bool(getattr(self.base, "toroidal", True)))
+        if key not in self._bfs_cache:
+            if len(self._bfs_cache) >= 4096:
+                self._bfs_cache.clear()
+            self._bfs_cache[key] = self._search(grid.tolist(), cells)
+        return self._bfs_cache[key]
+
+    def _search(self, em: list[list[int]], cells: torch.Tensor) -> list[list[int | None]]:
+        """The breadth-first search itself, on the map ``em`` (rows of event codes)."""
         h, w = len(em), len(em[0])
         dist: list[list[int | None]] = [[None] * w for _ in range(h)]
         frontier = [tuple(rc) for rc in cells.tolist()]
@@ -195,6 +213,27 @@ class ScriptedPolicy:
         if step is not None:
             return step[1]
         return int(self._offsets(pos, cells).abs().sum(-1).min())
+
+    def _leg(self, i: int, pos: torch.Tensor, cells: torch.Tensor) -> tuple[int, torch.Tensor]:
+        """(moves, cell): the route's moves from ``pos`` to the nearest of ``cells``, and that cell."""
+        best = None
+        for cell in cells:
+            step = self._clear_step(i, pos, cell[None]) if self.route == "clear" else None
+            n = step[1] if step is not None else int(self._offsets(pos, cell[None]).abs().sum())
+            if best is None or n < best[0]:
+                best = (n, cell)
+        return best
+
+    def goal_distance(self, i: int, pos: torch.Tensor) -> int:
+        """The moves from ``pos`` to the end of env i's :meth:`plan`: to its target's nearest cell, from there to
+        the next event's nearest cell, and so on (each leg by the route), so the moves until the disjunct is
+        completed if each event is queried on arrival and the plan does not change on the way (an ab reading
+        changes it; from a reading on, it does not). 0: the plan's last event is here."""
+        total = 0
+        for p in self.plan(i):
+            n, pos = self._leg(i, pos, self._cells(i, p))
+            total += n
+        return total
 
     def __call__(self, td):
         b = td.batch_size[0]

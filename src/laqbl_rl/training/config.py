@@ -80,6 +80,9 @@ class CollectorConfig:
     #: which ab readings start a guided switch: ``beginner`` (largest weight below 0.9) | ``any`` (an Expert's
     #: too: the script then walks the favoured branch, the reactive policy's continuation)
     guided_switch_after: str = "beginner"
+    #: backward mode's l counts the moves to: ``event`` (the next event of the script's plan: after a Beginner
+    #: reading on the Fig. 5 task, ``l``) | ``goal`` (the disjunct's end: ``l``, then ``c``; training.guided)
+    guided_switch_leave_from: str = "event"
     #: guided approaches (training.guided): the share of episodes whose walk to the nearest ab cell the script
     #: makes, all but its last l moves, l uniform in 0..L_a, L_a growing linearly from 0 to
     #: guided_approach_leave_moves over guided_approach_leave_frames frames; 0: off
@@ -123,6 +126,7 @@ POLICY_LOSSES = ("clip", "kl")
 GUIDED_SWITCH_MODES = ("prefix", "backward")
 GUIDED_AFTER = ("beginner", "any")  #: training.guided.GUIDED_AFTER
 GUIDED_ROUTES = ("direct", "clear")  #: policies.scripted.ROUTES (config stays free of the policies' imports)
+GUIDED_LEAVE_FROM = ("event", "goal")  #: training.guided.GUIDED_LEAVE_FROM
 OPTIMIZERS = ("adam", "sgd")
 
 
@@ -319,6 +323,9 @@ class TrainConfig:
             if self.collector.guided_switch_after not in GUIDED_AFTER:
                 raise ConfigError(f"collector.guided_switch_after={self.collector.guided_switch_after!r} is "
                                   f"unknown; choose one of {GUIDED_AFTER}")
+            if self.collector.guided_switch_leave_from not in GUIDED_LEAVE_FROM:
+                raise ConfigError(f"collector.guided_switch_leave_from={self.collector.guided_switch_leave_from!r} "
+                                  f"is unknown; choose one of {GUIDED_LEAVE_FROM}")
             for name in ("guided_switch_leave_moves", "guided_switch_leave_frames", "guided_approach_leave_moves",
                          "guided_approach_leave_frames"):
                 if getattr(self.collector, name) < 0:

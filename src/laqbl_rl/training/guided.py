@@ -20,6 +20,10 @@ Two ways to size a guided episode's guidance:
   (``collector.guided_switch_mode=backward``): the chain is learned from its end backwards, as learning from
   a demonstration's last states first does (Salimans and Chen 2018, "Learning Montezuma's Revenge from a
   single demonstration"), and once ``L`` passes the path's length most readings are the agent's own.
+  ``leave_from`` says which path: ``event`` (default) the path to the next event only (after a Beginner
+  reading on the Fig. 5 task, to ``l``; the walk from there to ``c`` is always the agent's), ``goal`` the whole
+  rest of the disjunct (to ``l``, then to ``c``: :meth:`~laqbl_rl.policies.ScriptedPolicy.goal_distance`), so
+  that ``l = 0`` is the whole switch walked by the script and the chain's last moves are the task's last.
 
 Guided approaches (``approach_prob`` > 0, ``collector.guided_approach_prob``): the same backward guidance for
 the walk to the ab cell, for an agent that has settled on the other disjunct before it learned what a query
@@ -58,9 +62,10 @@ from tensordict.nn import TensorDictModuleBase
 from .. import keys
 from ..methods import MOVE_PHASE
 
-__all__ = ["GUIDED", "GUIDED_AFTER", "GuidedSwitch", "leave_schedule"]
+__all__ = ["GUIDED", "GUIDED_AFTER", "GUIDED_LEAVE_FROM", "GuidedSwitch", "leave_schedule"]
 
 GUIDED_AFTER = ("beginner", "any")  #: which ab readings start a guided switch
+GUIDED_LEAVE_FROM = ("event", "goal")  #: backward mode: l counts moves to the next event, or to the disjunct's end
 _READ = 1.0 - 1e-4  #: below this largest belief weight, an ab reading has split the belief (Expert 0.95 / 0.05)
 GUIDED = "guided"  #: bool [B]: this step's move was made by the scripted reactive policy (a guided switch)
 
@@ -86,7 +91,8 @@ class GuidedSwitch(TensorDictModuleBase):
 
     def __init__(self, env, policy, prob: float, max_moves: int, confidence: float = 0.9, seed: int = 0,
                  min_moves: int = 1, leave_max: int | None = None, approach_prob: float = 0.0,
-                 approach_leave_max: int = 0, route: str = "direct", after: str = "beginner"):
+                 approach_leave_max: int = 0, route: str = "direct", after: str = "beginner",
+                 leave_from: str = "event"):
         super().__init__()
         from ..policies import ScriptedPolicy  # the policies import the methods and transforms only
 
@@ -100,6 +106,9 @@ class GuidedSwitch(TensorDictModuleBase):
                              f"{approach_prob}, {approach_leave_max}")
         if after not in GUIDED_AFTER:
             raise ValueError(f"GuidedSwitch after={after!r} is unknown; choose one of {GUIDED_AFTER}")
+        if leave_from not in GUIDED_LEAVE_FROM:
+            raise ValueError(f"GuidedSwitch leave_from={leave_from!r} is unknown; choose one of {GUIDED_LEAVE_FROM}")
+        self.leave_from = leave_from
         self.threshold = confidence if after == "beginner" else _READ
         self.leave_max = leave_max
         self.approach_prob, self.approach_leave_max = approach_prob, approach_leave_max
@@ -141,7 +150,9 @@ class GuidedSwitch(TensorDictModuleBase):
                     if self.leave_max is None:
                         self._left[i] = self._rng.randint(self.min_moves, self.max_moves)
                     else:  # backward: the agent makes the path's last l moves
-                        path = self.script.distance(i, self.script.base.agent_pos[i])
+                        pos_i = self.script.base.agent_pos[i]
+                        path = (self.script.goal_distance(i, pos_i) if self.leave_from == "goal"
+                                else self.script.distance(i, pos_i))
                         self._left[i] = max(0, path - self._rng.randint(0, self.leave_max))
             if self._left[i] > 0:
                 if action is None:

@@ -293,7 +293,8 @@ def train(cfg: TrainConfig) -> dict:
                                  leave_max=guided_leave_max(cfg, frames),
                                  approach_prob=cfg.collector.guided_approach_prob,
                                  approach_leave_max=guided_approach_leave_max(cfg, frames),
-                                 route=cfg.collector.guided_switch_route, after=cfg.collector.guided_switch_after)
+                                 route=cfg.collector.guided_switch_route, after=cfg.collector.guided_switch_after,
+                                 leave_from=cfg.collector.guided_switch_leave_from)
     collector = make_collector(cfg, env, behaviour, total, seed=cfg.seed + 1_000_003 * updates,
                                frames_done=frames)
     bar = _progress(cfg, frames)
