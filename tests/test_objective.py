@@ -4,10 +4,11 @@ reward the paper's reactive behaviour, or no training can find it.
 The discounted value from the episode start of the scripted policies (laqbl_rl.objective), under the
 discount of ``recipes/config_grid.yaml``, on the same episodes for every policy (common random numbers):
 
-* p_expert 0.5 (the paper's Fig. 3(b) / Table I): ``reactive`` beats ``through`` and ``avoid`` by >= 5%;
+* p_expert 0.5 (the paper's Fig. 3(b) / Table I): ``reactive`` beats ``through``, ``avoid`` and ``switch``
+  (read the ab cell, then go round whatever the reading) by >= 5%;
 * Beginner only (p_expert 0): after a 0.5/0.5 reading at the ab cell, switching to the other disjunct
   (``reactive``) beats continuing through by >= 5%. ``avoid`` is best there by design (it never spends
-  the steps to the ab cell), which the test records too.
+  the steps to the ab cell), which the test records too; ``switch`` is ``reactive`` there, step for step.
 
 A negative control shows that the check can fail: the previous default (gamma 0.94 per env step) ties
 through and reactive.
@@ -55,12 +56,14 @@ def test_reactive_is_worth_clearly_more_with_the_default_discount(recipe, tables
     v = _values(tables, 0.5, (recipe.loss.gamma, recipe.loss.discount))
     assert v["reactive"] >= MARGIN * v["through"], v
     assert v["reactive"] >= MARGIN * v["avoid"], v
+    assert v["reactive"] >= MARGIN * v["switch"], v  # following an Expert's reading is worth it
 
 
 def test_after_a_beginner_reading_switching_beats_continuing(recipe, tables):
     v = _values(tables, 0.0, (recipe.loss.gamma, recipe.loss.discount))
     assert v["reactive"] >= MARGIN * v["through"], v
     assert v["avoid"] >= v["reactive"], v  # by design: with a Beginner only, never visiting ab is best
+    assert v["switch"] == v["reactive"], v  # a 0.5/0.5 reading is never confident: the same episodes
 
 
 def test_the_check_fails_for_the_old_per_step_discount(tables):

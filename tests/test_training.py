@@ -374,7 +374,7 @@ def test_evaluate_checkpoint_wrong_method_or_missing(tmp_path, tiny_checkpoint, 
 
 
 # expected returns with p_expert 0.5, r~ 0.4, no query failure (laqbl_rl.policies.scripted)
-SCRIPTED_EXPECTED = {"through": 1.015, "avoid": 1.0, "reactive": 1.165}
+SCRIPTED_EXPECTED = {"through": 1.015, "avoid": 1.0, "reactive": 1.165, "switch": 1.0}
 
 
 @pytest.mark.parametrize("behaviour", list(SCRIPTED_EXPECTED))
@@ -391,9 +391,14 @@ def test_scripted_policies_expected_returns(behaviour, capsys):
     se = s["return_std"] / math.sqrt(episodes)
     expected = SCRIPTED_EXPECTED[behaviour]
     assert abs(s["return_mean"] - expected) <= 4 * se + 1e-9, (s["return_mean"], expected, se)
-    if behaviour == "avoid":
+    if behaviour in ("avoid", "switch"):
         assert s["return_mean"] == 1.0 and s["return_std"] == 0.0
         assert s["reactivity"] == 0.0 and s["success_rate"] == 1.0
+        # avoid never reads an ab cell; switch reads one in every episode, then goes round whatever it says
+        for kind in ("expert", "beginner"):
+            assert s[f"{kind}/queried_ab"] == (1.0 if behaviour == "switch" else 0.0), s
+        if behaviour == "switch":
+            assert s["expert/switched_after_ab"] == 1.0 and s["beginner/switched_after_ab"] == 1.0, s
     else:
         assert s["return_std"] > 0.0  # the outcome depends on the detector: a degenerate sample would pass
     if behaviour == "reactive":

@@ -1,11 +1,11 @@
 """The objective check: which behaviour does a training config reward? (README, "The objective check")
 
-The discounted value, from the episode start, of the scripted reference policies (``through``,
+The discounted value, from the episode start, of the scripted reference policies (``through``, ``switch``,
 ``avoid``, ``reactive``: :mod:`laqbl_rl.policies.scripted`) under the discount the trainer uses. If the
 paper's reactive behaviour is not worth clearly more than going through the uncertain disjunction or
 around it, no amount of training will find it: the agent learns what its objective rewards.
 
-    python -m laqbl_rl.objective                       # the training default: gamma 0.94 per decision
+    python -m laqbl_rl.objective                       # the training default: gamma 0.99 per decision
     python -m laqbl_rl.objective --p-expert 0.0 --discounts 0.94:per_decision 0.97:per_step
 
 **Common random numbers.** Each of the ``episodes`` envs runs exactly one episode, so every policy sees

@@ -11,6 +11,9 @@ the truth. They query only on the cell whose event they are heading for.
 ``avoid``        complete the disjunct that uses neither a nor b (behaviour ii): return 1.0
 ``reactive``     through, then after the ab query: continue if the detector was confident (max belief
                  >= ``confidence``, default 0.9: the Expert), else avoid: 0.5 * 1.33 + 0.5 * 1.0 = 1.165
+``switch``       go to the nearest ab cell, query, then avoid whatever the reading: return 1.0, in more
+                 steps than ``avoid`` (the reading is never used; the drift of the rung-2 agents:
+                 docs/reactivity_log.md, "Read, then switch")
 ===============  =======================================================================================
 
 Routes (``route``): ``direct`` (the default) walks the rows first, then the columns, to the target's nearest
@@ -38,7 +41,7 @@ from ..transforms import belief_transform_of
 
 __all__ = ["ROUTES", "SCRIPTED_POLICIES", "ScriptedPolicy", "sequences"]
 
-SCRIPTED_POLICIES = ("through", "avoid", "reactive")
+SCRIPTED_POLICIES = ("through", "avoid", "reactive", "switch")
 ROUTES = ("direct", "clear")  #: how the script walks to its target (module docstring)
 _STEPS = tuple((move, *MOVES[move]) for move in range(NUM_MOVES))  #: (move, d_row, d_col) of the four moves
 
@@ -73,7 +76,7 @@ class ScriptedPolicy:
 
     Args:
         env: the TransformedEnv built by ``make_grid_env`` / ``make_pipe_env``.
-        behaviour: ``through`` | ``avoid`` | ``reactive``.
+        behaviour: ``through`` | ``avoid`` | ``reactive`` | ``switch``.
         confidence: the reactive policy's threshold on the largest belief after the ab query.
         route: ``direct`` | ``clear`` (module docstring).
     """
@@ -114,7 +117,10 @@ class ScriptedPolicy:
         others = [s for s in sequences(psi) if s not in u_seqs]
         started = [s for s in u_seqs if s[0] not in self.uncertain]  # the ab event was observed
         confident = not started or w >= self.confidence
-        go_through = self.behaviour == "through" or (self.behaviour == "reactive" and confident)
+        if self.behaviour == "switch":
+            go_through = not started  # to the ab cell and its reading, then round
+        else:
+            go_through = self.behaviour == "through" or (self.behaviour == "reactive" and confident)
         if self.behaviour == "avoid" or not go_through:
             return min(others, key=len)
         if started:
