@@ -1,7 +1,7 @@
 """The objective check: which behaviour does a training config reward? (README, "The objective check")
 
-The discounted value, from the episode start, of the scripted reference policies (``through``, ``switch``,
-``avoid``, ``reactive``: :mod:`laqbl_rl.policies.scripted`) under the discount the trainer uses. If the
+The discounted value, from the episode start, of the scripted reference policies (``through``, ``avoid``,
+``reactive``, ``switch``: :mod:`laqbl_rl.policies.scripted`) under the discount the trainer uses. If the
 paper's reactive behaviour is not worth clearly more than going through the uncertain disjunction or
 around it, no amount of training will find it: the agent learns what its objective rewards.
 
