@@ -4,8 +4,9 @@ behaviour it converged to.
 
     .venv/bin/python scripts/collect_ladder.py [--runs runs] [--out docs/results/ladder1_seeds.jsonl]
 
-It prints the table per lever, then the behaviour of each run by map (the run's ``env.map_seed``, else its
-seed; several seeds on one map show as one letter each, in seed order).
+It prints the table per lever, then the behaviour of each run by map (the run's ``env.map_seed`` from its
+``config.json``, else the ``map_seed`` its evaluation recorded, else its seed; several seeds on one map show as
+one letter each, in seed order). ``scripts/pair_ladder.py`` pairs two levers' rows by map and replicate.
 Behaviour: ``reactive`` when the reaction accuracy (RCT) is >= 0.75; else ``avoid`` when the agent rarely
 passes the ab cell (reactivity < 0.2) and ``through`` when it nearly always does (> 0.8); else ``mixed``.
 """
@@ -52,7 +53,9 @@ def main(argv=None) -> int:
             continue
         ckpt = path.with_name(path.name.replace(".eval.json", "")) / "config.json"
         cfg = json.loads(ckpt.read_text()) if ckpt.is_file() else {}
-        map_seed = cfg.get("env", {}).get("map_seed")
+        # the training map: the config's env.map_seed, else the one the evaluation recorded (a copy of a run's
+        # evaluation without its config.json), else the run's own seed's map
+        map_seed = cfg.get("env", {}).get("map_seed", ev.get("map_seed"))
         row = {"rung": int(m["rung"]), "lever": m["tag"] or "default", "method": m["method"], "seed": int(m["seed"]),
                "map": int(m["seed"]) if map_seed is None else int(map_seed),
                "normalize_advantage": cfg.get("loss", {}).get("normalize_advantage"),

@@ -37,3 +37,16 @@ def test_runs_are_grouped_by_their_training_map(tmp_path, capsys):
     assert "| 1 | lever | ours | 2, 3, 20, 21 | 1 / 1 / 1 / 1 |" in table
     assert "| rung | lever | method | map 2 | map 3 |" in table
     assert "| 1 | lever | ours | TRA | M |" in table
+
+
+def test_an_evaluation_without_its_config_counts_on_the_map_it_recorded(tmp_path):
+    # a copy of a run's evaluation alone (no config.json beside it): the evaluation's map_seed is the map
+    tagdir = tmp_path / "ladder_lever"
+    tagdir.mkdir()
+    ev = {"return_mean": 1.1, "reactivity_accuracy": 0.9, "reactivity": 0.5, "map_seed": 8}
+    (tagdir / "ladder1_ours_seed108.eval.json").write_text(json.dumps(ev))
+    (tagdir / "ladder1_ours_seed5.eval.json").write_text(json.dumps({**ev, "map_seed": None}))
+    out = tmp_path / "rows.jsonl"
+    assert collect.main(["--runs", str(tmp_path), "--out", str(out)]) == 0
+    rows = {r["seed"]: r["map"] for r in map(json.loads, out.read_text().splitlines())}
+    assert rows == {108: 8, 5: 5}
