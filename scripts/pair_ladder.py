@@ -18,29 +18,24 @@ import argparse
 import json
 import statistics
 import sys
-from math import comb
 from pathlib import Path
 
 
 def fisher_exact(a: int, n_a: int, b: int, n_b: int) -> float:
-    """Two-sided Fisher's exact p of ``a`` successes in ``n_a`` against ``b`` in ``n_b``: the hypergeometric
-    probability of every table with the same margins at most as likely as the observed one."""
-    total, n = a + b, n_a + n_b
+    """Two-sided Fisher's exact p of ``a`` successes in ``n_a`` against ``b`` in ``n_b``
+    (``scipy.stats.fisher_exact``, as ``laqbl_rl.report`` takes its tests from scipy)."""
+    from scipy.stats import fisher_exact as fisher
 
-    def prob(k: int) -> float:
-        return comb(n_a, k) * comb(n_b, total - k) / comb(n, total)
-
-    observed = prob(a)
-    ks = range(max(0, total - n_b), min(total, n_a) + 1)
-    return min(1.0, sum(prob(k) for k in ks if prob(k) <= observed * (1 + 1e-9)))
+    return float(fisher([[a, n_a - a], [b, n_b - b]]).pvalue)
 
 
 def sign_test(gained: int, lost: int) -> float:
-    """Two-sided sign test: ``2 * P(X <= min(gained, lost))`` for X ~ Binomial(gained + lost, 1/2), at most 1."""
+    """Two-sided sign test: ``2 * P(X <= min(gained, lost))`` for X ~ Binomial(gained + lost, 1/2), at most 1
+    (``scipy.stats.binomtest``); 1 when there is no discordant pair."""
+    from scipy.stats import binomtest
+
     n = gained + lost
-    if n == 0:
-        return 1.0
-    return min(1.0, 2 * sum(comb(n, i) for i in range(min(gained, lost) + 1)) / 2 ** n)
+    return 1.0 if n == 0 else float(binomtest(min(gained, lost), n, 0.5).pvalue)
 
 
 def load_side(spec: str) -> tuple[str, dict]:
