@@ -350,6 +350,7 @@ def test_evaluate_checkpoint_json(tiny_checkpoint):
     assert summary["query_failure_prob"] == 0.0 and summary["overrides"] == ["query_failure_prob"]
     assert summary["p_expert"] == 0.5 and summary["settings_from"] == "checkpoint"
     assert summary["checkpoint_frames"] == 2048  # TINY's total_frames
+    assert summary["actions"] == "sample"  # the default: the paper's stochastic policies
     assert 1 <= summary["episode_length_mean"] <= 200
     assert all(math.isfinite(summary[k]) for k in SUMMARY_KEYS if k != "reactivity_accuracy")
 
@@ -371,6 +372,44 @@ def test_evaluate_checkpoint_wrong_method_or_missing(tmp_path, tiny_checkpoint, 
     assert "method='ours'" in err and "ltl2action" in err
     assert evaluate_mod.main(["--checkpoint", str(tmp_path / "none.pt"), "--episodes", "2"]) == 2
     assert "no checkpoint at" in capsys.readouterr().err
+
+
+def test_evaluation_actions_mode_takes_the_distributions_modes(tiny_checkpoint):
+    """actions="mode": the move and the query are the logits' argmax whatever torch's generator holds (two
+    different seeds give the same choices); "sample" draws them (over 64 envs some draws differ from the
+    modes for a 2048-frame policy); anything else is refused before the checkpoint is read."""
+    from laqbl_rl import keys
+    from laqbl_rl.training.checkpoint import load_policy_for_eval
+
+    env, policy, info = load_policy_for_eval(tiny_checkpoint, None, 64, seed=10_000, actions="mode")
+    assert info["actions"] == "mode"
+    td = env.reset()
+    for phase in (0, 1):  # a move step, then a query step
+        td.set(keys.PHASE, torch.full_like(td.get(keys.PHASE), phase))
+        torch.manual_seed(1)
+        first = policy(td.clone())
+        torch.manual_seed(2)
+        second = policy(td.clone())
+        for key in (keys.ACTION, keys.QUERY):
+            assert torch.equal(first.get(key), first.get(f"{key}_logits").argmax(-1)), key
+            assert torch.equal(first.get(key), second.get(key)), key
+    env, policy, info = load_policy_for_eval(tiny_checkpoint, None, 64, seed=10_000)
+    assert info["actions"] == "sample"
+    torch.manual_seed(1)
+    out = policy(env.reset())
+    assert not torch.equal(out.get(keys.ACTION), out.get(f"{keys.ACTION}_logits").argmax(-1))
+    with pytest.raises(ValueError, match="actions must be one of sample, mode, got 'greedy'"):
+        load_policy_for_eval("no/such/checkpoint.pt", None, 2, seed=10_000, actions="greedy")
+
+
+def test_evaluate_actions_flag_is_reported_and_checkpoint_only(tiny_checkpoint, capsys):
+    assert evaluate_mod.main(["--checkpoint", str(tiny_checkpoint), "--actions", "mode", "--episodes", "4",
+                              "--num-envs", "2", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["actions"] == "mode" and summary["episodes"] == 4
+    assert evaluate_mod.main(["--policy", "scripted:avoid", "--actions", "mode", "--episodes", "4", "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "error: --actions applies to --checkpoint only" in captured.err
 
 
 # expected returns with p_expert 0.5, r~ 0.4, no query failure (laqbl_rl.policies.scripted)

@@ -16,6 +16,11 @@ not over-represented). ``--seed`` seeds the episodes (tasks, maps of ``--policy`
 policy's action draws, so one command gives the same figures run to run. Prints a table, or one JSON
 object with ``--json``.
 
+A checkpoint's policies sample their actions, as the paper's stochastic policies do; ``--actions mode``
+takes each distribution's most likely value instead (the move with the largest probability, a query where
+pi^q(1) > 1/2), a diagnostic of how much of a metric is the sampling's noise. The output's ``actions`` says
+which.
+
 ``--video PATH`` (``.gif``, or ``.mp4`` with imageio's ffmpeg plugin) records ``--video-episodes`` episodes
 of one env instead of the evaluation: the map (or the pipe's camera), the agent, its trail, the belief's
 branches and the queries (:mod:`laqbl_rl.render.video`); it prints those episodes' outcomes.
@@ -36,6 +41,7 @@ from .env_options import RENDER_MODES, EnvOptions, PipeOptions
 from .methods import MOVE_PHASE
 from .metrics import EpisodeMetrics
 from .policies.scripted import SCRIPTED_POLICIES, ScriptedPolicy
+from .training.checkpoint import EVAL_ACTIONS
 from .training.config import LossConfig
 
 __all__ = ["evaluate", "main", "make_env"]
@@ -154,6 +160,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--discount", default=_DEFAULT_LOSS.discount, choices=["per_decision", "per_step"],
                    help="clock of the discount: per decision of the action policy (the training default) "
                         "or per env step")
+    p.add_argument("--actions", default=None, choices=list(EVAL_ACTIONS),
+                   help="--checkpoint: sample the learned policies' actions (the paper's; default) or take their "
+                        "modes (a diagnostic: the most likely move, a query where pi^q(1) > 1/2)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--video", default=None, metavar="PATH",
                    help="write --video-episodes episodes (one env) as a .gif or .mp4 instead of evaluating")
@@ -184,6 +193,10 @@ def main(argv=None) -> int:
     if args.checkpoint is None and (args.env or "grid") != "pipe" and ("render" in options or "num_workers" in options):
         print("error: --render and --num-workers apply to --env pipe only", file=sys.stderr)
         return 2
+    if args.actions is not None and args.checkpoint is None:
+        print("error: --actions applies to --checkpoint only (a scripted or random policy has no distributions)",
+              file=sys.stderr)
+        return 2
     num_envs = min(args.num_envs, args.episodes)
     if args.video is not None:  # the path and the writer are checked before any env is built
         from .render import check_video_path
@@ -201,11 +214,12 @@ def main(argv=None) -> int:
             from .training.checkpoint import load_policy_for_eval
 
             env, policy, info = load_policy_for_eval(args.checkpoint, args.env, num_envs, args.seed, args.method,
-                                                     **options)
+                                                     actions=args.actions or "sample", **options)
             name = f"checkpoint:{args.checkpoint}"
             env_name, method, used = info["env"], info["method"], {**info["settings"], "settings_from": "checkpoint"}
             used["overrides"] = info["overrides"]
             used["checkpoint_frames"] = info["frames"]  # how long the evaluated policy was trained
+            used["actions"] = info["actions"]
         else:
             env_name, method = args.env or "grid", args.method or "ours"
             env = make_env(env_name, num_envs, method, args.seed, **options)

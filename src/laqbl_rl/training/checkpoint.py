@@ -32,10 +32,12 @@ import torch
 from .config import EnvConfig
 
 __all__ = [
+    "EVAL_ACTIONS",
     "EVAL_SETTINGS",
     "CheckpointError",
     "load_checkpoint",
     "load_policy_for_eval",
+    "mode_policy",
     "rng_state",
     "save_checkpoint",
     "set_rng_state",
@@ -159,9 +161,15 @@ def load_models(models, state: dict, path) -> None:
                               "version; evaluate it with that version, or train anew") from None
 
 
+#: how an evaluation policy picks its actions: ``sample`` draws them from the learned distributions (the paper's
+#: stochastic policies, the default), ``mode`` takes each distribution's most likely value (a diagnostic)
+EVAL_ACTIONS = ("sample", "mode")
+
+
 def load_policy_for_eval(path, env_name: str | None, num_envs: int, seed: int, method: str | None = None,
-                         **options):
-    """Rebuild a checkpoint's env stack and policy for ``laqbl_rl.evaluate`` (sampling from the policy).
+                         actions: str = "sample", **options):
+    """Rebuild a checkpoint's env stack and policy for ``laqbl_rl.evaluate`` (``actions``, one of
+    :data:`EVAL_ACTIONS`: sampling from the policy, the default, or its modes: :func:`mode_policy`).
 
     Every env setting (:data:`EVAL_SETTINGS`; ``render`` for the pipe) that ``options`` leaves out or
     sets to ``None`` is the checkpoint's training config's; ``env_name`` and ``method`` (``None``: the
@@ -174,6 +182,8 @@ def load_policy_for_eval(path, env_name: str | None, num_envs: int, seed: int, m
     from .build import build_models, make_env_for
     from .config import from_dict
 
+    if actions not in EVAL_ACTIONS:
+        raise ValueError(f"actions must be one of {', '.join(EVAL_ACTIONS)}, got {actions!r}")
     state = load_checkpoint(path)
     cfg = from_dict(state["config"])
     if method is not None and method != cfg.method:
@@ -198,16 +208,32 @@ def load_policy_for_eval(path, env_name: str | None, num_envs: int, seed: int, m
     models.eval()
     info = {"frames": state["frames"], "config": state["config"], "method": cfg.method, "env": cfg.env.name,
             "settings": settings, "overrides": overrides}
-    return env, sampling_policy(models.policy), info
+    info["actions"] = actions
+    return env, (sampling_policy if actions == "sample" else mode_policy)(models.policy), info
 
 
 def sampling_policy(module):
     """``module`` as an evaluation policy: actions sampled from the learned distributions (the paper's
     stochastic policies), not their modes."""
-    from tensordict.nn import InteractionType, set_interaction_type
+    from tensordict.nn import InteractionType
+
+    return _with_interaction(module, InteractionType.RANDOM)
+
+
+def mode_policy(module):
+    """``module`` as an evaluation policy that takes each learned distribution's mode (the most likely move; a
+    query where pi^q(1) > 1/2), for both policies. Beyond the paper, which samples: it tells how much of a
+    metric is the sampling's own noise and how much the policy's preferred choice."""
+    from tensordict.nn import InteractionType
+
+    return _with_interaction(module, InteractionType.MODE)
+
+
+def _with_interaction(module, interaction):
+    from tensordict.nn import set_interaction_type
 
     def policy(td):
-        with set_interaction_type(InteractionType.RANDOM):
+        with set_interaction_type(interaction):
             return module(td)
 
     return policy
