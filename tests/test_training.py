@@ -953,6 +953,45 @@ def test_init_from_warm_starts_a_new_run_and_refuses_other_models(tmp_path, tiny
     assert all(torch.equal(resumed["models"][k], src["models"][k]) for k in src["models"])
 
 
+def test_init_from_without_the_confidence_feature_starts_a_run_with_it_at_the_checkpoints_outputs(
+        tmp_path, tiny_checkpoint):
+    """model.belief_confidence from a checkpoint without it (init_from): each head's first layer (actor and
+    critic, both policies) gains one zero column where the trunk puts the feature, after e_b and before a
+    privileged critic's f(x_truth), so the heads start as the checkpoint's; every other weight is the
+    checkpoint's; the other way round is refused before the run folder exists."""
+    # a privileged checkpoint whose truth columns have learned (lr > 0): the zero column must go between
+    priv = {**TINY, "init_from": str(tiny_checkpoint), "model": {"privileged_critic": True},
+            "logger": {**TINY["logger"], "log_dir": str(tmp_path), "exp_name": "priv"}}
+    train(from_dict(priv))
+    src = torch.load(tmp_path / "priv" / "checkpoint.pt", map_location="cpu", weights_only=False)["models"]
+    conf = {**TINY, "optim": {"lr": 0.0}, "init_from": str(tmp_path / "priv" / "checkpoint.pt"),
+            "model": {"privileged_critic": True, "belief_confidence": True},
+            "logger": {**TINY["logger"], "log_dir": str(tmp_path), "exp_name": "conf"}}
+    train(from_dict(conf))
+    got = torch.load(tmp_path / "conf" / "checkpoint.pt", map_location="cpu", weights_only=False)["models"]
+    assert got.keys() == src.keys()
+    widened = sorted(k for k in got if got[k].shape != src[k].shape)
+    actor_first = [f"policies.{a}.module.1.module.0.module.0.weight" for a in ("action", "query")]
+    collecting = [f"policy.actors.{i}.module.1.module.0.module.0.weight" for i in (0, 1)]  # the same layers
+    critic_first = [f"policies.{a}.module.2.module.0.weight" for a in ("action", "query")]
+    assert widened == sorted(actor_first + collecting + critic_first)
+    for a_key, same, c_key in zip(actor_first, collecting, critic_first):
+        col = src[a_key].shape[1]  # the old actor width: state + e_b; the feature comes right after
+        assert src[c_key][:, col:].abs().sum() > 0  # the truth columns learned, so a wrong place would show
+        assert torch.equal(got[same], got[a_key])
+        for key in (a_key, c_key):
+            old, new = src[key], got[key]
+            assert new.shape == (old.shape[0], old.shape[1] + 1)
+            assert torch.equal(new[:, :col], old[:, :col]) and not new[:, col].any()
+            assert torch.equal(new[:, col + 1:], old[:, col:])
+    assert all(torch.equal(got[k], src[k]) for k in got if k not in widened)
+    back = {**TINY, "init_from": str(tmp_path / "conf" / "checkpoint.pt"), "model": {"privileged_critic": True},
+            "logger": {**TINY["logger"], "log_dir": str(tmp_path), "exp_name": "back"}}
+    with pytest.raises(ConfigError, match="model.belief_confidence: checkpoint True, this run False"):
+        train(from_dict(back))
+    assert not (tmp_path / "back").exists()
+
+
 def test_init_from_a_plain_critic_starts_a_privileged_one_at_the_checkpoints_values(tmp_path, tiny_checkpoint):
     """model.privileged_critic from a checkpoint without it (init_from): every weight is the checkpoint's,
     each critic's first layer gains zero columns for f(x_truth) (so its values start as the checkpoint's);

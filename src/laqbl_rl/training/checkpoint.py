@@ -35,6 +35,7 @@ __all__ = [
     "EVAL_ACTIONS",
     "EVAL_SETTINGS",
     "CheckpointError",
+    "add_confidence_inputs",
     "load_checkpoint",
     "load_policy_for_eval",
     "mode_policy",
@@ -129,6 +130,33 @@ EVAL_SETTINGS = tuple(f.name for f in fields(EnvConfig)
                       if f.name not in ("name", "num_envs", "render", "num_workers", "map_seed", *TRAINING_ONLY))
 
 
+def add_confidence_inputs(models, saved: dict) -> dict:
+    """``saved`` (a checkpoint's ``models`` state dict) with a zero column inserted in each head's first-layer
+    weight (actor and critic) where ``models``' trunk appends ``model.belief_confidence``'s feature and the
+    checkpoint's did not: a checkpoint without it warm-starting a run with it. The column goes where the trunk
+    puts the feature (after ``e_b``, before a privileged critic's ``f(x_truth)``), so the widened heads compute
+    exactly the checkpoint's outputs at the start and learn the feature's weights from 0. A plain actor head's
+    entry keeps its name (a ``model.uncertain_head`` loads it into both copies). Other entries as saved."""
+    out = dict(saved)
+    names: dict[int, list[str]] = {}  # every name of a module: the models reach one head by several paths
+    for n, m in models.named_modules(remove_duplicate=False):
+        names.setdefault(id(m), []).append(n)
+    for op in models.policies.values():
+        trunk = op.module[0].module
+        if not getattr(trunk, "belief_confidence", False):
+            continue
+        col = trunk.out_features - 1  # the feature's index: StateBeliefEncoder.forward appends it last
+        actor_keys = [f"{n}.0.weight" for n in names[id(op.get_policy_head().module[0].module)]]
+        old = out.get(actor_keys[0])
+        if old is None or old.dim() != 2 or old.shape[1] != col:
+            continue  # the checkpoint has the feature (or another layout: load_models reports it)
+        critic_keys = [f"{n}.weight" for n in names[id(op.get_value_head().module[0])]]
+        for key in (k for k in actor_keys + critic_keys if k in out):
+            w = out[key]
+            out[key] = torch.cat([w[:, :col], w.new_zeros(w.shape[0], 1), w[:, col:]], dim=1)
+    return out
+
+
 def widen_critic_inputs(models, saved: dict) -> dict:
     """``saved`` (a checkpoint's ``models`` state dict) with each critic's first-layer weight zero-padded on
     the right where ``models``' critic reads more features (a checkpoint without ``model.privileged_critic``
@@ -207,8 +235,7 @@ def load_policy_for_eval(path, env_name: str | None, num_envs: int, seed: int, m
     load_models(models, state, path)
     models.eval()
     info = {"frames": state["frames"], "config": state["config"], "method": cfg.method, "env": cfg.env.name,
-            "settings": settings, "overrides": overrides}
-    info["actions"] = actions
+            "settings": settings, "overrides": overrides, "actions": actions}
     return env, (sampling_policy if actions == "sample" else mode_policy)(models.policy), info
 
 

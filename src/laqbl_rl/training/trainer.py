@@ -32,7 +32,14 @@ from ..transforms import EXPERT, belief_transform_of
 from .advantage import decision_point_gae
 from .bonus_gate import BonusGate
 from .build import AgentModels, build_models, make_env_for
-from .checkpoint import load_models, rng_state, save_checkpoint, set_rng_state, widen_critic_inputs
+from .checkpoint import (
+    add_confidence_inputs,
+    load_models,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+    widen_critic_inputs,
+)
 from .config import TrainConfig, check_device, to_dict
 from .guided import GUIDED, GuidedSwitch, leave_schedule
 from .run_dir import open_run
@@ -266,8 +273,10 @@ def train(cfg: TrainConfig) -> dict:
     env = make_env_for(cfg, cfg.env.num_envs, cfg.seed + 1_000_003 * updates, map_seed=cfg.training_map_seed,
                        frames_done=frames if gate is None else gate.clock)
     models = build_models(cfg, env)  # the collector's policy, on the CPU; checkpoints are written from it
-    if warm is not None:  # a plain critic's checkpoint may start a privileged one (widen_critic_inputs)
-        load_models(models, {**warm, "models": widen_critic_inputs(models, warm["models"])}, cfg.init_from)
+    if warm is not None:  # a plain critic's checkpoint may start a privileged one (widen_critic_inputs), and
+        # one without model.belief_confidence a run with it (add_confidence_inputs)
+        saved = widen_critic_inputs(models, add_confidence_inputs(models, warm["models"]))
+        load_models(models, {**warm, "models": saved}, cfg.init_from)
         print(f"[laqbl_rl] run {cfg.run_name}: weights from {cfg.init_from} ({warm.get('frames', 0)} frames)",
               flush=True)
     if state is not None:
