@@ -992,6 +992,34 @@ def test_init_from_without_the_confidence_feature_starts_a_run_with_it_at_the_ch
     assert not (tmp_path / "back").exists()
 
 
+@pytest.mark.parametrize("uncertain_head", [None, 0.75])
+def test_widen_head_inputs_starts_heads_with_both_new_features_at_the_plain_models_outputs(uncertain_head):
+    """widen_head_inputs from plain models to ones with model.belief_confidence and model.privileged_critic
+    together (and model.uncertain_head's wrapped actor): the widened state dict loads strictly, and every
+    actor's and critic's outputs on a reset are the plain models' (the new weights start at 0)."""
+    from laqbl_rl.training.build import build_models, make_env_for
+    from laqbl_rl.training.checkpoint import widen_head_inputs
+
+    plain_cfg = from_dict({"env": {"num_envs": 4}})
+    wide_cfg = from_dict({"env": {"num_envs": 4}, "model": {"belief_confidence": True, "privileged_critic": True,
+                                                            "uncertain_head": uncertain_head}})
+    env = make_env_for(wide_cfg, 4, 0, map_seed=0)
+    torch.manual_seed(0)
+    plain, wide = build_models(plain_cfg, env), build_models(wide_cfg, env)
+    saved = plain.state_dict()
+    widened = widen_head_inputs(wide, saved)
+    wide.load_state_dict(widened)  # strict: every key and shape fits
+    assert sum(widened[k].shape != v.shape for k, v in saved.items()) >= 4  # actor and critic, both policies
+    td = env.reset()
+    for key, op in wide.policies.items():
+        ref, got = plain.policies[key](td.clone()), op(td.clone())
+        for out in (f"{key}_logits", f"{key}_value"):  # the actor's distribution, the critic's value
+            assert torch.allclose(got.get(out), ref.get(out), atol=1e-6), out
+    assert widen_head_inputs(wide, wide.state_dict()).keys() == wide.state_dict().keys()
+    assert all(torch.equal(v, wide.state_dict()[k]) for k, v in widen_head_inputs(wide, wide.state_dict()).items())
+    env.close()
+
+
 def test_init_from_a_plain_critic_starts_a_privileged_one_at_the_checkpoints_values(tmp_path, tiny_checkpoint):
     """model.privileged_critic from a checkpoint without it (init_from): every weight is the checkpoint's,
     each critic's first layer gains zero columns for f(x_truth) (so its values start as the checkpoint's);

@@ -35,14 +35,13 @@ __all__ = [
     "EVAL_ACTIONS",
     "EVAL_SETTINGS",
     "CheckpointError",
-    "add_confidence_inputs",
     "load_checkpoint",
     "load_policy_for_eval",
     "mode_policy",
     "rng_state",
     "save_checkpoint",
     "set_rng_state",
-    "widen_critic_inputs",
+    "widen_head_inputs",
 ]
 
 FORMAT = "laqbl_rl-checkpoint-v1"
@@ -130,49 +129,49 @@ EVAL_SETTINGS = tuple(f.name for f in fields(EnvConfig)
                       if f.name not in ("name", "num_envs", "render", "num_workers", "map_seed", *TRAINING_ONLY))
 
 
-def add_confidence_inputs(models, saved: dict) -> dict:
-    """``saved`` (a checkpoint's ``models`` state dict) with a zero column inserted in each head's first-layer
-    weight (actor and critic) where ``models``' trunk appends ``model.belief_confidence``'s feature and the
-    checkpoint's did not: a checkpoint without it warm-starting a run with it. The column goes where the trunk
-    puts the feature (after ``e_b``, before a privileged critic's ``f(x_truth)``), so the widened heads compute
-    exactly the checkpoint's outputs at the start and learn the feature's weights from 0. A plain actor head's
-    entry keeps its name (a ``model.uncertain_head`` loads it into both copies). Other entries as saved."""
+def widen_head_inputs(models, saved: dict) -> dict:
+    """``saved`` (a checkpoint's ``models`` state dict) with zero columns inserted in each head's first-layer
+    weight where ``models``' heads read features the checkpoint's did not, so that a checkpoint warm-starts a run
+    with a setting it lacked (``init_from``) and the widened heads compute exactly the checkpoint's policy and
+    values at the start, learning the new weights from 0:
+
+    ============================  ===============================================  ==========================
+    setting switched on           the new feature                                  its column(s)
+    ============================  ===============================================  ==========================
+    ``model.belief_confidence``   the belief's largest weight, the trunk's last    ``trunk.out_features - 1``
+                                  output (``StateBeliefEncoder.forward``)          in the actor's and critic's
+    ``model.privileged_critic``   ``f(x_truth)``, appended after the actor's       the critic's right end
+                                  features
+    ============================  ===============================================  ==========================
+
+    The confidence column goes in first (after ``e_b``, before a privileged critic's ``f(x_truth)``), then the
+    critic is padded on the right to its width. Every name the state dict gives a layer is widened: the models
+    reach one head by several paths. A plain actor head's entry keeps its name (a ``model.uncertain_head`` loads
+    it into both copies). Other entries as saved; a layout that is no widening is left for
+    :func:`load_models` to report."""
     out = dict(saved)
-    names: dict[int, list[str]] = {}  # every name of a module: the models reach one head by several paths
+    names: dict[int, list[str]] = {}
     for n, m in models.named_modules(remove_duplicate=False):
         names.setdefault(id(m), []).append(n)
+
+    def insert(w: torch.Tensor, at: int, n: int) -> torch.Tensor:
+        return torch.cat([w[:, :at], w.new_zeros(w.shape[0], n), w[:, at:]], dim=1)
+
     for op in models.policies.values():
         trunk = op.module[0].module
-        if not getattr(trunk, "belief_confidence", False):
-            continue
-        col = trunk.out_features - 1  # the feature's index: StateBeliefEncoder.forward appends it last
-        actor_keys = [f"{n}.0.weight" for n in names[id(op.get_policy_head().module[0].module)]]
-        old = out.get(actor_keys[0])
-        if old is None or old.dim() != 2 or old.shape[1] != col:
-            continue  # the checkpoint has the feature (or another layout: load_models reports it)
-        critic_keys = [f"{n}.weight" for n in names[id(op.get_value_head().module[0])]]
-        for key in (k for k in actor_keys + critic_keys if k in out):
-            w = out[key]
-            out[key] = torch.cat([w[:, :col], w.new_zeros(w.shape[0], 1), w[:, col:]], dim=1)
-    return out
-
-
-def widen_critic_inputs(models, saved: dict) -> dict:
-    """``saved`` (a checkpoint's ``models`` state dict) with each critic's first-layer weight zero-padded on
-    the right where ``models``' critic reads more features (a checkpoint without ``model.privileged_critic``
-    warm-starting a run with it: the extra inputs are ``f(x_truth)``, appended after the actor's features,
-    so the padded critic computes exactly the checkpoint's values at the start). Other entries as saved."""
-    out = dict(saved)
-    names = {id(m): n for n, m in models.named_modules()}
-    for op in models.policies.values():
-        first = op.get_value_head().module[0]
-        key = f"{names[id(first)]}.weight"
-        old = out.get(key)
-        if old is None or old.dim() != 2 or old.shape == first.weight.shape:
-            continue
-        if old.shape[0] != first.weight.shape[0] or old.shape[1] > first.weight.shape[1]:
-            continue  # not a widening: load_models reports the mismatch
-        out[key] = torch.cat([old, old.new_zeros(old.shape[0], first.weight.shape[1] - old.shape[1])], dim=1)
+        actor_head = op.get_policy_head().module[0].module  # a plain head's MLP (or model.uncertain_head's
+        critic_first = op.get_value_head().module[0]         # wrapper, which loads the plain entry's name)
+        actor_keys = [f"{n}.0.weight" for n in names[id(actor_head)] if f"{n}.0.weight" in out]
+        critic_keys = [f"{n}.weight" for n in names[id(critic_first)] if f"{n}.weight" in out]
+        col = trunk.out_features - 1  # the confidence feature's index, where the trunk has it
+        if (getattr(trunk, "belief_confidence", False) and actor_keys
+                and out[actor_keys[0]].dim() == 2 and out[actor_keys[0]].shape[1] == col):
+            for key in actor_keys + critic_keys:
+                out[key] = insert(out[key], col, 1)
+        for key in critic_keys:
+            w, rows, width = out[key], *critic_first.weight.shape
+            if w.dim() == 2 and w.shape[0] == rows and trunk.out_features <= w.shape[1] < width:
+                out[key] = insert(w, w.shape[1], width - w.shape[1])  # model.privileged_critic's f(x_truth)
     return out
 
 

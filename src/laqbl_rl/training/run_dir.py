@@ -104,9 +104,8 @@ def warm_start_state(cfg: TrainConfig) -> dict | None:
     :class:`~laqbl_rl.training.config.ConfigError` listing each difference. Three exceptions: a checkpoint without
     ``model.uncertain_head`` warm-starts a run with it (both head copies start as the checkpoint's head), and
     one without ``model.privileged_critic`` a run with it (each critic starts as the checkpoint's, its weights
-    on the truth's features at 0: :func:`~laqbl_rl.training.checkpoint.widen_critic_inputs`), and one without
-    ``model.belief_confidence`` a run with it (the heads' weights on that feature at 0:
-    :func:`~laqbl_rl.training.checkpoint.add_confidence_inputs`)."""
+    on the truth's features at 0), and one without ``model.belief_confidence`` a run with it (the heads' weights
+    on that feature at 0); the last two by :func:`~laqbl_rl.training.checkpoint.widen_head_inputs`."""
     if not cfg.init_from:
         return None
     state = load_checkpoint(cfg.init_from)
@@ -115,9 +114,9 @@ def warm_start_state(cfg: TrainConfig) -> dict | None:
              if (k in ("method", "env.name", "env.agent_centric") or k.startswith("model.")) and old.get(k) != v
              # a plain head loads into both copies of model.uncertain_head's (models.uncertain_head)
              and not (k == "model.uncertain_head" and old.get(k) is None)
-             # a plain critic loads into a privileged one (checkpoint.widen_critic_inputs)
+             # a plain critic loads into a privileged one (checkpoint.widen_head_inputs)
              and not (k == "model.privileged_critic" and not old.get(k))
-             # heads without the confidence feature load into heads with it (checkpoint.add_confidence_inputs)
+             # heads without the confidence feature load into heads with it (checkpoint.widen_head_inputs)
              and not (k == "model.belief_confidence" and not old.get(k))]
     if diffs:
         raise ConfigError(f"init_from={cfg.init_from!r} was trained with other models than this run would build "

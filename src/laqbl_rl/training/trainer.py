@@ -33,12 +33,11 @@ from .advantage import decision_point_gae
 from .bonus_gate import BonusGate
 from .build import AgentModels, build_models, make_env_for
 from .checkpoint import (
-    add_confidence_inputs,
     load_models,
     rng_state,
     save_checkpoint,
     set_rng_state,
-    widen_critic_inputs,
+    widen_head_inputs,
 )
 from .config import TrainConfig, check_device, to_dict
 from .guided import GUIDED, GuidedSwitch, leave_schedule
@@ -273,9 +272,9 @@ def train(cfg: TrainConfig) -> dict:
     env = make_env_for(cfg, cfg.env.num_envs, cfg.seed + 1_000_003 * updates, map_seed=cfg.training_map_seed,
                        frames_done=frames if gate is None else gate.clock)
     models = build_models(cfg, env)  # the collector's policy, on the CPU; checkpoints are written from it
-    if warm is not None:  # a plain critic's checkpoint may start a privileged one (widen_critic_inputs), and
-        # one without model.belief_confidence a run with it (add_confidence_inputs)
-        saved = widen_critic_inputs(models, add_confidence_inputs(models, warm["models"]))
+    if warm is not None:  # a checkpoint without model.privileged_critic or model.belief_confidence may start a
+        # run with it: its heads gain zero weights on the new features (widen_head_inputs)
+        saved = widen_head_inputs(models, warm["models"])
         load_models(models, {**warm, "models": saved}, cfg.init_from)
         print(f"[laqbl_rl] run {cfg.run_name}: weights from {cfg.init_from} ({warm.get('frames', 0)} frames)",
               flush=True)
