@@ -1015,8 +1015,10 @@ def test_widen_head_inputs_starts_heads_with_both_new_features_at_the_plain_mode
         ref, got = plain.policies[key](td.clone()), op(td.clone())
         for out in (f"{key}_logits", f"{key}_value"):  # the actor's distribution, the critic's value
             assert torch.allclose(got.get(out), ref.get(out), atol=1e-6), out
-    assert widen_head_inputs(wide, wide.state_dict()).keys() == wide.state_dict().keys()
-    assert all(torch.equal(v, wide.state_dict()[k]) for k, v in widen_head_inputs(wide, wide.state_dict()).items())
+    own = wide.state_dict()  # already wide: nothing to widen
+    again = widen_head_inputs(wide, own)
+    assert again.keys() == own.keys()
+    assert all(torch.equal(v, own[k]) for k, v in again.items())
     env.close()
 
 

@@ -159,8 +159,9 @@ def widen_head_inputs(models, saved: dict) -> dict:
 
     for op in models.policies.values():
         trunk = op.module[0].module
-        actor_head = op.get_policy_head().module[0].module  # a plain head's MLP (or model.uncertain_head's
-        critic_first = op.get_value_head().module[0]         # wrapper, which loads the plain entry's name)
+        # a plain head's MLP, or model.uncertain_head's wrapper (which loads the plain entry's name)
+        actor_head = op.get_policy_head().module[0].module
+        critic_first = op.get_value_head().module[0]
         actor_keys = [f"{n}.0.weight" for n in names[id(actor_head)] if f"{n}.0.weight" in out]
         critic_keys = [f"{n}.weight" for n in names[id(critic_first)] if f"{n}.weight" in out]
         col = trunk.out_features - 1  # the confidence feature's index, where the trunk has it
