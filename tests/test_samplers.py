@@ -186,6 +186,26 @@ def test_fixed_and_subset_max_formula_size_are_exact():
     assert subset.max_formula_size() <= GridTaskSampler().max_formula_size()
 
 
+
+def test_subsets_nest_and_one_member_can_be_drawn_alone():
+    sixteen, eight = make_sampler("grid_subset_16"), make_sampler("grid_subset_8")
+    assert sixteen.tasks[:8] == eight.tasks  # the curriculum 8 -> 16 -> ... keeps the earlier tasks
+    member = make_sampler("grid_subset_16@11")
+    assert member.tasks == (sixteen.tasks[11],)
+    rng = random.Random(5)
+    assert all(member(rng) == sixteen.tasks[11] for _ in range(20))
+    assert member.max_formula_size() <= sixteen.max_formula_size()
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("grid_subset_16@16", "choose 0 .. 15"),
+    ("grid_subset_16@", "unknown task sampler"),
+    ("grid_subset_0@0", "n >= 1"),
+])
+def test_a_subset_member_outside_the_subset_is_refused(spec, message):
+    with pytest.raises(ValueError, match=message):
+        make_sampler(spec)
+
 # -- FixedTaskSampler: (formula, uncertain disjunct) pairs, checked ---------------------------------------
 
 @pytest.mark.parametrize("pair", [

@@ -412,6 +412,23 @@ def test_evaluate_actions_flag_is_reported_and_checkpoint_only(tiny_checkpoint, 
     assert captured.out == "" and "error: --actions applies to --checkpoint only" in captured.err
 
 
+def test_evaluate_task_sampler_flag_overrides_the_checkpoints_tasks(tiny_checkpoint, capsys):
+    """--task-sampler replaces the training config's tasks (a per-task look at a subset's agent): the env the
+    checkpoint's policy runs in draws only that task, and the output says so."""
+    from laqbl_rl.ltl.samplers import make_sampler
+    from laqbl_rl.training.checkpoint import load_policy_for_eval
+    from laqbl_rl.transforms import BeliefProgression
+
+    env, _, info = load_policy_for_eval(tiny_checkpoint, None, 2, seed=10_000, task_sampler="grid_subset_4@2")
+    progression = [t for t in env.transform if isinstance(t, BeliefProgression)]
+    assert len(progression) == 1 and info["overrides"] == ["task_sampler"]
+    assert progression[0].task_sampler.tasks == (make_sampler("grid_subset_4").tasks[2],)
+    assert evaluate_mod.main(["--checkpoint", str(tiny_checkpoint), "--task-sampler", "grid_subset_4@2",
+                              "--episodes", "4", "--num-envs", "2", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["task_sampler"] == "grid_subset_4@2" and summary["overrides"] == ["task_sampler"]
+
+
 # expected returns with p_expert 0.5, r~ 0.4, no query failure (laqbl_rl.policies.scripted)
 SCRIPTED_EXPECTED = {"through": 1.015, "avoid": 1.0, "reactive": 1.165, "switch": 1.0}
 
@@ -453,6 +470,8 @@ def test_scripted_policies_expected_returns(behaviour, capsys):
     (["--policy", "scripted:avoid", "--p-expert", "1.5"], "p_expert"),
     (["--policy", "scripted:avoid", "--episodes", "0"], "--episodes"),
     (["--policy", "scripted:avoid", "--light-query-veto", "1.5"], "--light-query-veto is a belief weight in [0, 1]"),
+    (["--policy", "scripted:avoid", "--task-sampler", "grid_subset_4@9"], "choose 0 .. 3"),
+    (["--policy", "scripted:avoid", "--task-sampler", "nosuch"], "unknown task sampler 'nosuch'"),
     (["--episodes", "5"], "exactly one of --policy or --checkpoint"),
 ])
 def test_evaluate_bad_options_exit_2(args, message, capsys):

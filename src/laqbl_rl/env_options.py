@@ -34,8 +34,8 @@ class EnvOptions:
     max_steps: int = 200  #: episode length in env steps (paper: 200; move and query steps count)
     depth: str = "2-4"  #: task depth range of the task space ("2-4" training, "5" out of distribution)
     #: grid (the env's own task space) | fig5 (its one Fig. 5 task) | grid_subset_<n> (n fixed tasks of
-    #: the space) | section_va | Until_a_b_c_d | Eventually_a_b_c_d (ltl.samplers.make_sampler); the
-    #: factories also take a TaskSampler
+    #: the space) | grid_subset_<n>@<k> (the k-th of them alone) | section_va | Until_a_b_c_d |
+    #: Eventually_a_b_c_d (ltl.samplers.make_sampler); the factories also take a TaskSampler
     task_sampler: str = "grid"
     #: expert_beginner | accuracy | perfect (transforms.EventDetector) | cnn (pipe only: the learned camera
     #: detector of detector_checkpoint, transforms.CNNDetector)

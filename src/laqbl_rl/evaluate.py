@@ -3,7 +3,7 @@
     python -m laqbl_rl.evaluate --env grid --policy scripted:reactive --episodes 1000 --seed 1 --json
     python -m laqbl_rl.evaluate --checkpoint runs/ours/checkpoint.pt --episodes 1000 --depth 5 --json
 
-The env settings (``--depth``, ``--detector``, ``--p-expert``, ``--p-high``, ``--p-low``,
+The env settings (``--depth``, ``--task-sampler``, ``--detector``, ``--p-expert``, ``--p-high``, ``--p-low``,
 ``--query-failure-prob``, ``--bonus``, ``--max-steps``, ``--render``) default to the checkpoint's training
 config (for ``--policy``: to the env's defaults, the paper's setting); each flag overrides its setting. The
 output lists the settings used, where they came from (``settings_from``) and which flags set them
@@ -140,6 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--map-seed", type=int, default=None, help="map of this training seed (default: --seed)")
     # env settings: None = the checkpoint's training config, else the env's default (the paper's setting)
     p.add_argument("--depth", default=None, help="task depth: 2-4 (training distribution) or 5 (OOD)")
+    p.add_argument("--task-sampler", default=None,
+                   help="tasks (ltl.samplers.make_sampler): grid (the space), fig5, grid_subset_<n>, "
+                        "grid_subset_<n>@<k> (the k-th of those n alone), ...")
     p.add_argument("--detector", default=None,
                    help="event detector: expert_beginner | accuracy | perfect | cnn (pipe, --detector-checkpoint)")
     p.add_argument("--detector-checkpoint", default=None, help="--detector cnn: the learned detector's weights")
@@ -181,7 +184,8 @@ def main(argv=None) -> int:
         return 2
     torch.set_num_threads(1)
     # the settings given on the command line; the others are the checkpoint's, else the env's defaults
-    options = {k: v for k, v in dict(depth=args.depth, detector=args.detector, p_expert=args.p_expert,
+    options = {k: v for k, v in dict(depth=args.depth, task_sampler=args.task_sampler, detector=args.detector,
+                                     p_expert=args.p_expert,
                                      p_high=args.p_high, p_low=args.p_low, query_failure_prob=args.query_failure_prob,
                                      bonus=args.bonus, max_steps=args.max_steps, map_seed=args.map_seed,
                                      render=args.render, num_workers=args.num_workers,

@@ -14,6 +14,7 @@ Progression can make a formula *larger* than the task (until chains: :func:`max_
 from __future__ import annotations
 
 import random
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from math import comb, perm
@@ -301,11 +302,15 @@ class TaskSubsetSampler(_TaskChoice):
     ``n`` and ``seed``), then a uniform choice among them at every episode: the middle rungs of the
     learning ladder (README, "The ladder"), between one fixed task and the whole space."""
 
-    def __init__(self, base: TaskSampler, n: int, seed: int = 0):
+    def __init__(self, base: TaskSampler, n: int, seed: int = 0, only: int | None = None):
         if n < 1:
             raise ValueError(f"a task subset needs n >= 1 tasks, got {n}")
+        if only is not None and not 0 <= only < n:
+            raise ValueError(f"task {only} of a subset of {n} tasks: choose 0 .. {n - 1}")
         draw = random.Random(seed)
         self.tasks = tuple(base(draw) for _ in range(int(n)))
+        if only is not None:  # one member of the subset alone (a per-task diagnostic of a subset's agent)
+            self.tasks = (self.tasks[only],)
 
 
 
@@ -399,7 +404,8 @@ class EventuallyTaskSampler:
 def make_sampler(spec: str, propositions: Sequence[str] = tuple("abcdefghijkl"), depth="2-4") -> TaskSampler:
     """Build a sampler by id: ``grid`` (paper V.B, uses ``depth``), ``section_va``, ``fig4`` (the same six
     until tasks, for the paper's Fig. 4), ``fig5`` (the one task of the paper's Fig. 5), ``grid_subset_<n>``
-    (``n`` fixed tasks of the grid space at ``depth``),
+    (``n`` fixed tasks of the grid space at ``depth``; the first ``m`` of them are ``grid_subset_<m>``'s),
+    ``grid_subset_<n>@<k>`` (the ``k``-th of those tasks alone, ``0 <= k < n``: a per-task diagnostic),
     ``Until_1_3_1_2``, ``Eventually_1_5_1_4`` (LTL2Action's ids: min/max levels, min/max conjunctions)."""
     name, *args = spec.split("_")
     try:
@@ -410,9 +416,11 @@ def make_sampler(spec: str, propositions: Sequence[str] = tuple("abcdefghijkl"),
             return FixedTaskSampler((FIG5_TASK,))
         if spec == "fig4":  # the Fig. 4 experiment (Section V.A): its six until tasks
             return FixedTaskSampler(FIG4_TASKS)
-        if spec.startswith("grid_subset_") and spec[len("grid_subset_"):].isdigit():
+        subset = re.fullmatch(r"grid_subset_(\d+)(?:@(\d+))?", spec)
+        if subset:
             others = [p for p in propositions if p not in ("a", "b")]
-            return TaskSubsetSampler(GridTaskSampler(depth=depth, others=others), int(spec[len("grid_subset_"):]))
+            only = None if subset.group(2) is None else int(subset.group(2))
+            return TaskSubsetSampler(GridTaskSampler(depth=depth, others=others), int(subset.group(1)), only=only)
         if spec == "section_va":
             return FixedTaskSampler()
         if name in ("Until", "UntilTasks") and len(args) == 4:
@@ -423,5 +431,5 @@ def make_sampler(spec: str, propositions: Sequence[str] = tuple("abcdefghijkl"),
         raise ValueError(f"cannot build task sampler {spec!r}: {e}") from None
     raise ValueError(
         f"unknown task sampler {spec!r}; known: 'grid', 'section_va', 'fig4', 'fig5', 'grid_subset_<n>', "
-        "'Until_a_b_c_d', 'Eventually_a_b_c_d'"
+        "'grid_subset_<n>@<k>', 'Until_a_b_c_d', 'Eventually_a_b_c_d'"
     )
