@@ -87,3 +87,24 @@ def test_evaluate_reports_the_discounted_return(capsys):
         assert r["gamma"] == 0.9 and r["discount"] == clock
         assert 0 < r["discounted_return_mean"] < r["return_mean"] == 1.0  # avoid always succeeds, r = 1
     assert out["per_step"]["discounted_return_mean"] < out["per_decision"]["discounted_return_mean"]
+
+
+def test_objective_cli_takes_one_task_on_one_map(capsys):
+    """``python -m laqbl_rl.objective --task-sampler grid_subset_<n>@<k> --map-seed M``: the objective of one
+    task of a subset on one training map, the same figures as objective_table with those env options."""
+    import json
+
+    from laqbl_rl.objective import main
+
+    args = ["--episodes", "12", "--seed", "7", "--discounts", "0.99:per_decision", "--json"]
+    assert main([*args, "--task-sampler", "grid_subset_4@1", "--map-seed", "3"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    direct = objective_table([(0.99, "per_decision")], 12, seed=7, p_expert=0.5, query_failure_prob=0.0, bonus=0.4,
+                             task_sampler="grid_subset_4@1", map_seed=3)
+    assert printed == {name: {"return": row["return"], "0.99:per_decision": row[(0.99, "per_decision")]}
+                       for name, row in direct.items()}
+    other = objective_table([(0.99, "per_decision")], 12, seed=7, p_expert=0.5, query_failure_prob=0.0, bonus=0.4,
+                            task_sampler="grid_subset_4@2", map_seed=3)
+    assert any(other[n][(0.99, "per_decision")] != direct[n][(0.99, "per_decision")] for n in direct)
+    assert main([*args, "--task-sampler", "grid_subset_4@4"]) == 2
+    assert "choose 0 .. 3" in capsys.readouterr().err

@@ -111,12 +111,19 @@ def main(argv=None) -> int:
     p.add_argument("--bonus", type=float, default=0.4)
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=4242)
+    p.add_argument("--task-sampler", default="grid",
+                   help="tasks (ltl.samplers.make_sampler): grid (the space; default), fig5, grid_subset_<n>, "
+                        "grid_subset_<n>@<k> (the k-th of those n alone: the objective of one task)")
+    p.add_argument("--map-seed", type=int, default=None,
+                   help="one map (that of this training seed) for every episode (default: a map per episode)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
+    where = {} if args.map_seed is None else {"map_seed": args.map_seed}
     try:
         table = objective_table(args.discounts, args.episodes, args.seed, p_expert=args.p_expert,
-                                query_failure_prob=args.query_failure_prob, bonus=args.bonus)
+                                query_failure_prob=args.query_failure_prob, bonus=args.bonus,
+                                task_sampler=args.task_sampler, **where)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -125,7 +132,8 @@ def main(argv=None) -> int:
                           for name, row in table.items()}))
         return 0
     cols = [tuple(d) for d in args.discounts]
-    print(f"p_expert {args.p_expert}, {args.episodes} episodes (seed {args.seed}): discounted value from the start")
+    print(f"p_expert {args.p_expert}, {args.episodes} episodes (seed {args.seed}), tasks {args.task_sampler}, "
+          f"{'map of seed ' + str(args.map_seed) if where else 'a map per episode'}: discounted value from the start")
     print("| policy | undiscounted | " + " | ".join(f"gamma {g} {c}" for g, c in cols) + " |")
     print("| --- | --- | " + " | ".join("---" for _ in cols) + " |")
     for name, row in table.items():
