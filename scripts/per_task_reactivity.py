@@ -14,10 +14,13 @@ of them with each detector by default (``--p-expert 0.5``), with the checkpoint'
 
 The spread of ``gap`` over the tasks says how the run's mean gap is made: a rule that every task follows
 (each gap near the mean), or some tasks learned and others not (gaps near 1 and near 0). Prints a table and,
-with ``--json PATH``, writes ``{"checkpoint", "task_sampler", "episodes_per_task", "tasks": [...]}``.
+with ``--json PATH``, writes ``{"checkpoint", "checkpoint_frames", "task_sampler", "episodes_per_task", "tasks":
+[...]}``. Every task is evaluated with the same weights: a copy of the checkpoint taken at the start (a run
+that is still training may rewrite the original meanwhile).
 
-    .venv/bin/python scripts/per_task_reactivity.py runs/ladder_r16scratch/ladder2_ours_seed3/checkpoint.pt \
-        --episodes 100 --json docs/results/curriculum_r64_scratch/per_task_r16_seed3.json
+    .venv/bin/python scripts/per_task_reactivity.py \
+        --checkpoint runs/ladder_r16scratch/ladder2_ours_seed3/checkpoint.pt --episodes 100 \
+        --json docs/results/curriculum_r64_scratch/per_task_r16_seed3.json
 """
 
 from __future__ import annotations
@@ -26,7 +29,9 @@ import json
 import math
 import os
 import re
+import shutil
 import sys
+import tempfile
 
 import torch
 from _diagnostic_cli import diagnostic_parser, parse_diagnostic_args
@@ -73,6 +78,14 @@ def per_task(checkpoint: str, spec: str, n: int, episodes: int, seed: int, num_e
     return rows
 
 
+def snapshot(checkpoint: str, folder: str) -> tuple[str, int]:
+    """``(path, frames)``: a copy of ``checkpoint`` in ``folder``, so that every task is evaluated with the same
+    weights while a training run goes on writing the original."""
+    copy = os.path.join(folder, "checkpoint.pt")
+    shutil.copyfile(checkpoint, copy)
+    return copy, int(load_checkpoint(copy)["frames"])
+
+
 def main(argv=None) -> int:
     p = diagnostic_parser(__doc__.split("\n\n")[0], many_checkpoints=False)
     p.set_defaults(episodes=100, p_expert=0.5)
@@ -82,8 +95,12 @@ def main(argv=None) -> int:
     args = parse_diagnostic_args(p, argv)
     torch.set_num_threads(1)
     try:
-        spec, n = subset_of(args.checkpoint, args.task_sampler)
-        rows = per_task(args.checkpoint, spec, n, args.episodes, args.seed, args.num_envs, args.p_expert)
+        with tempfile.TemporaryDirectory() as folder:
+            if not os.path.isfile(args.checkpoint):
+                raise FileNotFoundError(f"no checkpoint at {args.checkpoint}")
+            checkpoint, frames = snapshot(args.checkpoint, folder)
+            spec, n = subset_of(checkpoint, args.task_sampler)
+            rows = per_task(checkpoint, spec, n, args.episodes, args.seed, args.num_envs, args.p_expert)
     except (ValueError, FileNotFoundError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -92,7 +109,8 @@ def main(argv=None) -> int:
           f"tasks with gap >= 0.5: {sum(g >= 0.5 for g in gaps)} of {len(gaps)}, gap <= 0.1: "
           f"{sum(g <= 0.1 for g in gaps)}")
     if args.json:
-        out = {"checkpoint": args.checkpoint, "task_sampler": spec, "episodes_per_task": args.episodes,
+        out = {"checkpoint": args.checkpoint, "checkpoint_frames": frames, "task_sampler": spec,
+               "episodes_per_task": args.episodes,
                "seed": args.seed, "p_expert": args.p_expert, "tasks": rows}
         with open(args.json + ".tmp", "w") as f:
             json.dump(out, f, indent=1)
