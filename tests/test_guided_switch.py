@@ -234,3 +234,33 @@ def test_a_backward_guided_run_on_another_seeds_map_grows_l_and_evaluates_on_its
     want = make_grid_env(1, "ours", 99, map_seed=3, depth="2").base_env.event_map[0]
     other = make_grid_env(1, "ours", 99, map_seed=5, depth="2").base_env.event_map[0]
     assert torch.equal(env.base_env.event_map[0], want) and not torch.equal(want, other)
+
+
+def test_guides_stop_at_guided_stop_frames_and_the_stop_is_checked_at_the_door(tmp_path):
+    """collector.guided_stop_frames: the guides make moves before it and start none after it (a walk under way
+    ends within the next batch, so the third batch is all the agent's); a resumed run past the stop stays
+    unguided; negative values, or a stop with no guide on, are refused."""
+    import csv
+
+    from laqbl_rl.training import train
+
+    run = {"seed": 1, "env": {"num_envs": 8, "depth": "2", "p_expert": 0.0, "query_failure_prob": 0.0},
+           "collector": {"frames_per_batch": 1024, "total_frames": 3072, "async_collection": False,
+                         "guided_switch_prob": 1.0, "guided_switch_mode": "backward", "guided_approach_prob": 1.0,
+                         "guided_stop_frames": 1024},
+           "logger": {"progress_bar": False, "log_dir": str(tmp_path)}}
+    cfg = from_dict(run)
+    train(cfg)
+    share = tmp_path / cfg.run_name / "logs" / "scalars" / "train" / "guided_move_share.csv"
+    with open(share, newline="") as f:
+        rows = {int(step): float(value) for step, value in csv.reader(f)}
+    assert sorted(rows) == [1024, 2048, 3072]
+    assert rows[1024] > 0.05 and rows[3072] == 0.0  # L_a is 0 at first: the script walks every approach
+    cfg = from_dict({**run, "collector": {**run["collector"], "total_frames": 4096}, "resume": True})
+    train(cfg)
+    with open(share, newline="") as f:
+        assert [float(value) for step, value in csv.reader(f) if int(step) == 4096] == [0.0]
+    with pytest.raises(ConfigError, match="guided_stop_frames must be >= 0"):
+        from_dict({"collector": {**run["collector"], "guided_stop_frames": -1}})
+    with pytest.raises(ConfigError, match="none is on"):
+        from_dict({"collector": {"async_collection": False, "guided_stop_frames": 1000}})

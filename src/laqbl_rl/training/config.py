@@ -89,6 +89,11 @@ class CollectorConfig:
     guided_approach_prob: float = 0.0
     guided_approach_leave_moves: int = 8
     guided_approach_leave_frames: int = 300_000
+    #: the frame count from which the guides (switches and approaches) start no new walk, so that the agent makes
+    #: every choice itself (walks under way finish); 0: guide throughout. Backward mode's L caps the moves left
+    #: to the agent, so without a stop the agent never makes a choice whose path is longer than L itself
+    #: (docs/reactivity_log.md, "Sixteen tasks over seeds, and the gap task by task")
+    guided_stop_frames: int = 0
 
 
 @dataclass
@@ -327,7 +332,7 @@ class TrainConfig:
                 raise ConfigError(f"collector.guided_switch_leave_from={self.collector.guided_switch_leave_from!r} "
                                   f"is unknown; choose one of {GUIDED_LEAVE_FROM}")
             for name in ("guided_switch_leave_moves", "guided_switch_leave_frames", "guided_approach_leave_moves",
-                         "guided_approach_leave_frames"):
+                         "guided_approach_leave_frames", "guided_stop_frames"):
                 if getattr(self.collector, name) < 0:
                     raise ConfigError(f"collector.{name} must be >= 0, got {getattr(self.collector, name)}")
             if self.collector.guided_switch_max_moves < 1:
@@ -342,6 +347,10 @@ class TrainConfig:
                 raise ConfigError(f"guided switches and approaches (collector.guided_switch_prob or "
                                   f"guided_approach_prob > 0) read the agent's belief; method={self.method!r} "
                                   "has no belief (use method=ours)")
+        elif self.collector.guided_stop_frames:
+            raise ConfigError(f"collector.guided_stop_frames={self.collector.guided_stop_frames} stops the guides, "
+                              "but none is on (collector.guided_switch_prob and guided_approach_prob are 0): set "
+                              "collector.guided_stop_frames=0, or turn a guide on")
         for name, value in (("env.max_support", self.env.max_support), ("env.max_steps", self.env.max_steps)):
             if value < 1:
                 raise ConfigError(f"{name} must be >= 1, got {value}")

@@ -303,6 +303,7 @@ def train(cfg: TrainConfig) -> dict:
                                  approach_leave_max=guided_approach_leave_max(cfg, frames),
                                  route=cfg.collector.guided_switch_route, after=cfg.collector.guided_switch_after,
                                  leave_from=cfg.collector.guided_switch_leave_from)
+        stop_guides_if_due(behaviour, cfg, frames)
     collector = make_collector(cfg, env, behaviour, total, seed=cfg.seed + 1_000_003 * updates,
                                frames_done=frames)
     bar = _progress(cfg, frames)
@@ -333,6 +334,7 @@ def train(cfg: TrainConfig) -> dict:
             if isinstance(behaviour, GuidedSwitch):  # backward: L (and the approaches' L_a) grow
                 behaviour.leave_max = guided_leave_max(cfg, frames)
                 behaviour.approach_leave_max = guided_approach_leave_max(cfg, frames)
+                stop_guides_if_due(behaviour, cfg, frames)
             # -- logging and checkpoints -------------------------------------------------------------
             now = time.perf_counter()
             fps = batch.numel() / (now - t_last)
@@ -349,6 +351,14 @@ def train(cfg: TrainConfig) -> dict:
         if bar is not None:
             bar.close()
     return metrics_out
+
+
+def stop_guides_if_due(behaviour: GuidedSwitch, cfg: TrainConfig, frames: int) -> None:
+    """From ``collector.guided_stop_frames`` frames on (0: never), the guides start no new walk: their switch
+    and approach probabilities become 0 (a walk under way finishes; a resumed run past the stop starts so)."""
+    stop = cfg.collector.guided_stop_frames
+    if stop > 0 and frames >= stop:
+        behaviour.prob = behaviour.approach_prob = 0.0
 
 
 def guided_leave_max(cfg: TrainConfig, frames: int) -> int | None:
