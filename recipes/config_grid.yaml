@@ -49,6 +49,7 @@ collector:
   guided_approach_prob: 0.0  # the share of episodes whose walk to the ab cell a script makes, but its last l
   guided_approach_leave_moves: 8  # moves, l uniform in 0..L_a, L_a from 0 to this over
   guided_approach_leave_frames: 300000  # this many frames: README "Guided switches"
+  guided_stop_frames: 0  # from this many frames on, neither guide starts a walk (0: guide throughout)
 
 loss:
   gamma: 0.99            # per own decision of each actor (discount); LTL2Action 0.94 (README, "The objective check")
