@@ -185,8 +185,8 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     # the settings given on the command line; the others are the checkpoint's, else the env's defaults
     options = {k: v for k, v in dict(depth=args.depth, task_sampler=args.task_sampler, detector=args.detector,
-                                     p_expert=args.p_expert,
-                                     p_high=args.p_high, p_low=args.p_low, query_failure_prob=args.query_failure_prob,
+                                     p_expert=args.p_expert, p_high=args.p_high, p_low=args.p_low,
+                                     query_failure_prob=args.query_failure_prob,
                                      bonus=args.bonus, max_steps=args.max_steps, map_seed=args.map_seed,
                                      render=args.render, num_workers=args.num_workers,
                                      detector_checkpoint=args.detector_checkpoint,
