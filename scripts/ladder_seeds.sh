@@ -43,8 +43,9 @@ for s in "$@"; do
     .venv/bin/python -m laqbl_rl.evaluate --checkpoint "$run/checkpoint.pt" --episodes 1000 --seed 10000 --json \
        > "$run.eval.json.tmp" && mv "$run.eval.json.tmp" "$run.eval.json"
     if [[ -n ${STAGES:-} ]]; then
-      cp "$run.eval.json" "${run}_$((f / 1000))k.eval.json.tmp" && mv "${run}_$((f / 1000))k.eval.json.tmp" "${run}_$((f / 1000))k.eval.json"
-      echo "$(date -u +%FT%TZ) $tag seed $s stage $f evaluated: ${run}_$((f / 1000))k.eval.json"
+      kept="${run}_$((f / 1000))k.eval.json"
+      cp "$run.eval.json" "$kept.tmp" && mv "$kept.tmp" "$kept"
+      echo "$(date -u +%FT%TZ) $tag seed $s stage $f evaluated: $kept"
     fi
   done
 done

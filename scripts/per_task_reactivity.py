@@ -28,7 +28,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import shutil
 import sys
 import tempfile
@@ -37,7 +36,7 @@ import torch
 from _diagnostic_cli import diagnostic_parser, parse_diagnostic_args
 
 from laqbl_rl.evaluate import evaluate
-from laqbl_rl.ltl.samplers import make_sampler
+from laqbl_rl.ltl.samplers import make_sampler, parse_subset_spec
 from laqbl_rl.training.checkpoint import load_checkpoint, load_policy_for_eval
 
 FIELDS = {"return": "return_mean", "rct": "reactivity_accuracy", "success": "success_rate",
@@ -46,16 +45,13 @@ FIELDS = {"return": "return_mean", "rct": "reactivity_accuracy", "success": "suc
           "expert_switched": "expert/switched_after_ab"}
 
 
-def subset_of(checkpoint: str, given: str | None) -> tuple[str, int]:
-    """``(spec, n)``: ``given`` (``grid_subset_<n>``), else the checkpoint's training ``env.task_sampler``."""
-    spec = given
-    if spec is None:
-        spec = load_checkpoint(checkpoint)["config"]["env"]["task_sampler"]
-    match = re.fullmatch(r"grid_subset_(\d+)", str(spec))
-    if match is None:
+def subset_size(spec: str, checkpoint: str) -> int:
+    """``n`` of ``spec`` = ``grid_subset_<n>``; any other task sampler is refused (``checkpoint`` names the run)."""
+    subset = parse_subset_spec(str(spec))
+    if subset is None or subset[1] is not None:
         raise ValueError(f"{checkpoint} trained on env.task_sampler={spec!r}, not a task subset: pass "
                          f"--task-sampler grid_subset_<n> to look at the first n tasks of the space one by one")
-    return spec, int(match.group(1))
+    return subset[0]
 
 
 def per_task(checkpoint: str, spec: str, n: int, episodes: int, seed: int, num_envs: int,
@@ -78,12 +74,14 @@ def per_task(checkpoint: str, spec: str, n: int, episodes: int, seed: int, num_e
     return rows
 
 
-def snapshot(checkpoint: str, folder: str) -> tuple[str, int]:
-    """``(path, frames)``: a copy of ``checkpoint`` in ``folder``, so that every task is evaluated with the same
-    weights while a training run goes on writing the original."""
+def snapshot(checkpoint: str, folder: str) -> tuple[str, dict]:
+    """``(path, state)``: a copy of ``checkpoint`` in ``folder`` and its contents, so that every task is evaluated
+    with the same weights while a training run goes on writing the original."""
+    if not os.path.isfile(checkpoint):
+        raise FileNotFoundError(f"no checkpoint at {checkpoint}")
     copy = os.path.join(folder, "checkpoint.pt")
     shutil.copyfile(checkpoint, copy)
-    return copy, int(load_checkpoint(copy)["frames"])
+    return copy, load_checkpoint(copy)
 
 
 def main(argv=None) -> int:
@@ -96,10 +94,10 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     try:
         with tempfile.TemporaryDirectory() as folder:
-            if not os.path.isfile(args.checkpoint):
-                raise FileNotFoundError(f"no checkpoint at {args.checkpoint}")
-            checkpoint, frames = snapshot(args.checkpoint, folder)
-            spec, n = subset_of(checkpoint, args.task_sampler)
+            checkpoint, state = snapshot(args.checkpoint, folder)
+            frames = int(state["frames"])
+            spec = args.task_sampler or state["config"]["env"]["task_sampler"]
+            n = subset_size(spec, args.checkpoint)
             rows = per_task(checkpoint, spec, n, args.episodes, args.seed, args.num_envs, args.p_expert)
     except (ValueError, FileNotFoundError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)

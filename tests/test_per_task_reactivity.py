@@ -49,6 +49,10 @@ def test_each_row_is_the_evaluation_of_that_task_alone(subset_checkpoint, tmp_pa
 def test_a_checkpoint_not_trained_on_a_subset_needs_the_subset_named(subset_checkpoint, capsys):
     script = load_script("per_task_reactivity")
     assert script.main(["--checkpoint", subset_checkpoint, "--task-sampler", "fig5", "--episodes", "2"]) == 2
-    assert "not a task subset: pass --task-sampler grid_subset_<n>" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "not a task subset: pass --task-sampler grid_subset_<n>" in err
+    assert f"{subset_checkpoint} trained on" in err  # the run's own path, not the snapshot's
+    assert script.main(["--checkpoint", subset_checkpoint, "--task-sampler", "grid_subset_2@1", "--episodes", "2"]) == 2
+    assert "not a task subset" in capsys.readouterr().err  # one member already: nothing to split
     assert script.main(["--checkpoint", "no/such.pt", "--episodes", "2"]) == 2
     assert "no checkpoint at" in capsys.readouterr().err

@@ -14,6 +14,7 @@ from laqbl_rl.ltl.samplers import (
     UntilTaskSampler,
     make_sampler,
     parse_depth,
+    parse_subset_spec,
     sequence,
 )
 from laqbl_rl.policies.scripted import sequences
@@ -195,6 +196,8 @@ def test_subsets_nest_and_one_member_can_be_drawn_alone():
     rng = random.Random(5)
     assert all(member(rng) == sixteen.tasks[11] for _ in range(20))
     assert member.max_formula_size() <= sixteen.max_formula_size()
+    assert parse_subset_spec("grid_subset_16@11") == (16, 11) and parse_subset_spec("grid_subset_16") == (16, None)
+    assert parse_subset_spec("grid_subset_16@") is None and parse_subset_spec("fig5") is None
 
 
 @pytest.mark.parametrize("spec, message", [

@@ -119,11 +119,10 @@ def main(argv=None) -> int:
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
-    where = {} if args.map_seed is None else {"map_seed": args.map_seed}
     try:
         table = objective_table(args.discounts, args.episodes, args.seed, p_expert=args.p_expert,
                                 query_failure_prob=args.query_failure_prob, bonus=args.bonus,
-                                task_sampler=args.task_sampler, **where)
+                                task_sampler=args.task_sampler, map_seed=args.map_seed)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -133,7 +132,8 @@ def main(argv=None) -> int:
         return 0
     cols = [tuple(d) for d in args.discounts]
     print(f"p_expert {args.p_expert}, {args.episodes} episodes (seed {args.seed}), tasks {args.task_sampler}, "
-          f"{'map of seed ' + str(args.map_seed) if where else 'a map per episode'}: discounted value from the start")
+          f"{'a map per episode' if args.map_seed is None else f'map of seed {args.map_seed}'}: discounted value "
+          "from the start")
     print("| policy | undiscounted | " + " | ".join(f"gamma {g} {c}" for g, c in cols) + " |")
     print("| --- | --- | " + " | ".join("---" for _ in cols) + " |")
     for name, row in table.items():

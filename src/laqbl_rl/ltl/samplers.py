@@ -35,6 +35,7 @@ __all__ = [
     "TaskSampler",
     "UntilTaskSampler",
     "make_sampler",
+    "parse_subset_spec",
     "max_progression_size",
     "parse_depth",
 ]
@@ -401,6 +402,14 @@ class EventuallyTaskSampler:
         return 5 * self.levels[1] * self.conjunctions[1] - 1
 
 
+def parse_subset_spec(spec: str) -> tuple[int, int | None] | None:
+    """``(n, k)`` of the id ``grid_subset_<n>@<k>``, ``(n, None)`` of ``grid_subset_<n>``, None of any other id."""
+    match = re.fullmatch(r"grid_subset_(\d+)(?:@(\d+))?", spec)
+    if match is None:
+        return None
+    return int(match.group(1)), None if match.group(2) is None else int(match.group(2))
+
+
 def make_sampler(spec: str, propositions: Sequence[str] = tuple("abcdefghijkl"), depth="2-4") -> TaskSampler:
     """Build a sampler by id: ``grid`` (paper V.B, uses ``depth``), ``section_va``, ``fig4`` (the same six
     until tasks, for the paper's Fig. 4), ``fig5`` (the one task of the paper's Fig. 5), ``grid_subset_<n>``
@@ -416,11 +425,10 @@ def make_sampler(spec: str, propositions: Sequence[str] = tuple("abcdefghijkl"),
             return FixedTaskSampler((FIG5_TASK,))
         if spec == "fig4":  # the Fig. 4 experiment (Section V.A): its six until tasks
             return FixedTaskSampler(FIG4_TASKS)
-        subset = re.fullmatch(r"grid_subset_(\d+)(?:@(\d+))?", spec)
-        if subset:
+        subset = parse_subset_spec(spec)
+        if subset is not None:
             others = [p for p in propositions if p not in ("a", "b")]
-            only = None if subset.group(2) is None else int(subset.group(2))
-            return TaskSubsetSampler(GridTaskSampler(depth=depth, others=others), int(subset.group(1)), only=only)
+            return TaskSubsetSampler(GridTaskSampler(depth=depth, others=others), subset[0], only=subset[1])
         if spec == "section_va":
             return FixedTaskSampler()
         if name in ("Until", "UntilTasks") and len(args) == 4:
