@@ -11,6 +11,7 @@ threads: 1              # torch intra-op threads
 device: cpu             # where the PPO update runs: cpu | cuda | cuda:N (envs, belief and collector stay on the CPU)
 resume: false           # continue from <logger.log_dir>/<run name>/checkpoint.pt
 init_from: ""           # warm start from another run's checkpoint.pt (same method/env/model; README, "Training")
+branch_from: ""         # continue another run's checkpoint.pt in full under this config (README, "Training")
 
 env:
   name: pipe

@@ -7,7 +7,11 @@
 # 3 (the whole space, ladder_full); FRAMES (default 300000; an override collector.total_frames=... wins);
 # STAGES="F1 F2 ..." (instead of FRAMES: train each seed in resumed stages to F1, then F2, ..., evaluating after
 # each and keeping that evaluation as runs/ladder_TAG/ladderR_METHOD_seedS_{F/1000}k.eval.json; a stage the run
-# has already reached resumes, trains nothing and is evaluated again); METHOD (default ours).
+# has already reached resumes, trains nothing and is evaluated again; each stage's checkpoint is kept too, as
+# ..._{F/1000}k.pt, for a later run to branch from); METHOD (default ours).
+# "{seed}" in the overrides is replaced by each seed, e.g. a paired test of one lever from another rung's stage:
+#   STAGES="2000000" scripts/ladder_seeds.sh stop1m "collector.guided_stop_frames=1000000
+#     branch_from=runs/ladder_base/ladder2_ours_seed{seed}_1000k.pt <the base run's overrides>" 3 4
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1
@@ -35,16 +39,18 @@ fi
 tag=$1; over=$2; shift 2
 for s in "$@"; do
   run="runs/ladder_$tag/ladder${rung}_${method}_seed$s"
+  seed_over=${over//\{seed\}/$s}
   for f in $stages; do
     # shellcheck disable=SC2086  # the overrides are words
     .venv/bin/python recipes/train_grid.py +experiment="$experiment" method="$method" seed="$s" \
        collector.total_frames="$f" collector.async_collection=false logger.progress_bar=false \
-       logger.log_dir="runs/ladder_$tag" resume=true $over
+       logger.log_dir="runs/ladder_$tag" resume=true $seed_over
     .venv/bin/python -m laqbl_rl.evaluate --checkpoint "$run/checkpoint.pt" --episodes 1000 --seed 10000 --json \
        > "$run.eval.json.tmp" && mv "$run.eval.json.tmp" "$run.eval.json"
     if [[ -n ${STAGES:-} ]]; then
       kept="${run}_$((f / 1000))k.eval.json"
       cp "$run.eval.json" "$kept.tmp" && mv "$kept.tmp" "$kept"
+      cp "$run/checkpoint.pt" "${run}_$((f / 1000))k.pt.tmp" && mv "${run}_$((f / 1000))k.pt.tmp" "${run}_$((f / 1000))k.pt"
       echo "$(date -u +%FT%TZ) $tag seed $s stage $f evaluated: $kept"
     fi
   done

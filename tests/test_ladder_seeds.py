@@ -2,7 +2,7 @@
 
 The script runs in a copy of the repository's layout whose ``.venv/bin/python`` is a stand-in: it records each
 call, remembers the last ``collector.total_frames`` it was asked to train to, and, called as the evaluator,
-prints that figure as the checkpoint's frames.
+prints that figure as the checkpoint's frames; as the trainer, it writes that figure as the run's checkpoint.
 """
 
 import json
@@ -20,7 +20,14 @@ echo "$*" >> "$LADDER_TEST_LOG"
 if [[ $1 == -m ]]; then
   echo "{\\"checkpoint_frames\\": $(tail -n 1 "$LADDER_TEST_STATE")}"
 else
-  for a; do [[ $a == collector.total_frames=* ]] && echo "${a#*=}" >> "$LADDER_TEST_STATE"; done
+  for a; do
+    case $a in
+      collector.total_frames=*) frames=${a#*=}; echo "$frames" >> "$LADDER_TEST_STATE" ;;
+      logger.log_dir=*) log_dir=${a#*=} ;;
+      seed=*) seed=${a#*=} ;;
+    esac
+  done
+  echo "$frames" > "$log_dir/ladder2_ours_seed$seed/checkpoint.pt"
 fi
 exit 0
 """
@@ -62,6 +69,19 @@ def test_stages_train_in_resumed_stages_and_keep_each_stages_evaluation(repo):
     assert json.loads(Path(f"{run}_1k.eval.json").read_text()) == {"checkpoint_frames": 1000}
     assert json.loads(Path(f"{run}_2k.eval.json").read_text()) == {"checkpoint_frames": 2000}
     assert json.loads(Path(f"{run}.eval.json").read_text()) == {"checkpoint_frames": 2000}
+    # each stage's checkpoint is kept to branch from
+    assert Path(f"{run}_1k.pt").read_text().split() == ["1000"] and Path(f"{run}_2k.pt").read_text().split() == ["2000"]
+
+
+def test_seed_in_the_overrides_is_each_seeds_own(repo):
+    (repo / "runs" / "ladder_t" / "ladder2_ours_seed4").mkdir()
+    result = _run(repo, {"RUNG": "2", "FRAMES": "1000"}, "t", "branch_from=runs/b/ladder2_ours_seed{seed}_1k.pt",
+                  "3", "4")
+    assert result.returncode == 0, result.stderr
+    trains = [c.split() for c in _calls(repo) if c.startswith("recipes/train_grid.py")]
+    assert len(trains) == 2
+    assert "branch_from=runs/b/ladder2_ours_seed3_1k.pt" in trains[0] and "seed=3" in trains[0]
+    assert "branch_from=runs/b/ladder2_ours_seed4_1k.pt" in trains[1] and "seed=4" in trains[1]
 
 
 def test_frames_trains_once_and_keeps_no_stage_files(repo):
@@ -70,6 +90,7 @@ def test_frames_trains_once_and_keeps_no_stage_files(repo):
     trains = [c for c in _calls(repo) if c.startswith("recipes/train_grid.py")]
     assert len(trains) == 1 and "collector.total_frames=5000" in trains[0].split()
     assert not list((repo / "runs" / "ladder_t").glob("*k.eval.json"))
+    assert not list((repo / "runs" / "ladder_t").glob("*k.pt"))
 
 
 @pytest.mark.parametrize(("env_extra", "message"), [

@@ -202,6 +202,12 @@ class TrainConfig:
     #: model settings) initialise a new run, e.g. a curriculum from the ladder's rung 2 to rung 3; frames,
     #: optimizer state and the run folder start fresh. A resumed run continues from its own checkpoint.
     init_from: str = ""
+    #: branch: a new run continues this checkpoint (another run's checkpoint.pt) in full: its weights, optimizer
+    #: state, frame and update counts, RNG state and bonus gate, so the new run's first episodes are the ones the
+    #: source run would have drawn on resuming. Its own config may differ from the checkpoint's in anything but
+    #: the method, env name, observation view (``env.agent_centric``) and ``model.*``: a paired test of a lever
+    #: from a shared trunk (run_dir.branch_state). The folder is new; resume=true later continues its own checkpoint.
+    branch_from: str = ""
     env: EnvConfig = field(default_factory=EnvConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     loss: LossConfig = field(default_factory=LossConfig)
@@ -284,6 +290,12 @@ class TrainConfig:
         if self.init_from and not Path(self.init_from).is_file():
             raise ConfigError(f"init_from={self.init_from!r}: no such checkpoint file; give the path of a run's "
                               "checkpoint.pt, or init_from='' to start from fresh weights")
+        if self.branch_from and not Path(self.branch_from).is_file():
+            raise ConfigError(f"branch_from={self.branch_from!r}: no such checkpoint file; give the path of a run's "
+                              "checkpoint.pt (e.g. a stage that scripts/ladder_seeds.sh kept), or branch_from=''")
+        if self.branch_from and self.init_from:
+            raise ConfigError("init_from and branch_from both set: init_from starts a run from a checkpoint's weights "
+                              "alone (fresh optimizer, frames from 0), branch_from continues it in full; choose one")
         if self.seed < 0:
             raise ConfigError(f"seed must be >= 0 (it seeds the map, the episodes and torch), got {self.seed}")
         for name, value in (("env.p_expert", self.env.p_expert), ("env.p_high", self.env.p_high),

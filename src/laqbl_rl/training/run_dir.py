@@ -14,7 +14,9 @@
   break the usual "always pass resume=true" restart of preempted jobs, which already starts a run that
   has no folder yet.)
 - a run that starts (does not resume) with ``init_from`` loads that checkpoint and refuses it unless its
-  method, env name, ``env.agent_centric`` and ``model.*`` settings are this run's (:func:`warm_start_state`).
+  method, env name, ``env.agent_centric`` and ``model.*`` settings are this run's (:func:`warm_start_state`);
+  with ``branch_from`` likewise, with no setting switched on and a frame budget beyond the checkpoint's
+  (:func:`branch_state`): the new run then continues that checkpoint in full, as if resumed, in its own folder.
 
 Only then does it change the folder: moves it aside if so decided, removes the temp files that a killed
 checkpoint save left (``checkpoint.pt.*.tmp``, and ``*.csv.tmp`` of an interrupted log truncation), drops
@@ -33,7 +35,7 @@ from .checkpoint import load_checkpoint
 from .config import ConfigError, TrainConfig, from_dict, to_dict
 from .logging import make_logger, truncate_csv_logs
 
-__all__ = ["RunDirError", "RunFolder", "config_differences", "open_run", "remove_stale_temp_files",
+__all__ = ["RunDirError", "RunFolder", "branch_state", "config_differences", "open_run", "remove_stale_temp_files",
            "safe_to_change", "warm_start_state"]
 
 CHECKPOINT = "checkpoint.pt"
@@ -57,11 +59,12 @@ class RunFolder(NamedTuple):
 
     frames: int
     updates: int
-    state: dict | None  #: the checkpoint resumed from, or None for a new run
+    state: dict | None  #: the checkpoint resumed from (or, for a new run, branched from: ``branch_from``), or None
     run_dir: Path
     ckpt_path: Path
     logger: Any  #: a TorchRL logger, or None for logger.backend=none
     warm: dict | None = None  #: the ``init_from`` checkpoint a new run starts from (None: fresh weights, or resuming)
+    state_from: Path | None = None  #: the file ``state`` was read from: ``ckpt_path``, or ``branch_from``'s
 
 
 def safe_to_change(key: str) -> bool:
@@ -98,6 +101,20 @@ def config_differences(saved: dict, cfg: TrainConfig) -> list[tuple[str, Any, An
             if old.get(k) != new.get(k) and not safe_to_change(k)]
 
 
+def _model_differences(state: dict, cfg: TrainConfig, *, widen: bool) -> list[str]:
+    """``"key: checkpoint X, this run Y"`` for each setting that fixes what the models are (the method, env name,
+    observation view ``env.agent_centric`` and ``model.*``) and differs between checkpoint ``state`` and ``cfg``.
+    ``widen``: leave out the three a warm start may switch on (see :func:`warm_start_state`)."""
+    old, new = _flat(to_dict(from_dict(state["config"]))), _flat(to_dict(cfg))
+    widened = {"model.uncertain_head": lambda o: o is None,  # a plain head loads into both copies
+               # a plain critic loads into a privileged one, heads without the confidence feature into heads
+               # with it (checkpoint.widen_head_inputs)
+               "model.privileged_critic": lambda o: not o, "model.belief_confidence": lambda o: not o}
+    return [f"{k}: checkpoint {old.get(k)!r}, this run {v!r}" for k, v in new.items()
+            if (k in ("method", "env.name", "env.agent_centric") or k.startswith("model.")) and old.get(k) != v
+            and not (widen and k in widened and widened[k](old.get(k)))]
+
+
 def warm_start_state(cfg: TrainConfig) -> dict | None:
     """The checkpoint of ``cfg.init_from`` (``None`` without one). Its method, env name, observation view
     (``env.agent_centric``: the policy's input) and ``model.*`` settings must be this run's: otherwise a
@@ -109,18 +126,38 @@ def warm_start_state(cfg: TrainConfig) -> dict | None:
     if not cfg.init_from:
         return None
     state = load_checkpoint(cfg.init_from)
-    old, new = _flat(to_dict(from_dict(state["config"]))), _flat(to_dict(cfg))
-    diffs = [f"{k}: checkpoint {old.get(k)!r}, this run {v!r}" for k, v in new.items()
-             if (k in ("method", "env.name", "env.agent_centric") or k.startswith("model.")) and old.get(k) != v
-             # a plain head loads into both copies of model.uncertain_head's (models.uncertain_head)
-             and not (k == "model.uncertain_head" and old.get(k) is None)
-             # a plain critic loads into a privileged one (checkpoint.widen_head_inputs)
-             and not (k == "model.privileged_critic" and not old.get(k))
-             # heads without the confidence feature load into heads with it (checkpoint.widen_head_inputs)
-             and not (k == "model.belief_confidence" and not old.get(k))]
+    diffs = _model_differences(state, cfg, widen=True)
     if diffs:
         raise ConfigError(f"init_from={cfg.init_from!r} was trained with other models than this run would build "
                           f"({'; '.join(diffs)}): set these keys as the checkpoint has them, or init_from=''")
+    return state
+
+
+def branch_state(cfg: TrainConfig) -> dict | None:
+    """The checkpoint of ``cfg.branch_from`` (``None`` without one), which a new run continues in full. Its
+    method, env name, observation view and ``model.*`` settings must be this run's, all of them (the optimizer
+    state belongs to exactly those parameters), so must ``optim.name`` and whether ``optim.uncertain_head_lr`` is
+    set (the optimizer's kind and its parameter groups), and ``collector.total_frames`` must lie beyond its
+    frames; otherwise a :class:`~laqbl_rl.training.config.ConfigError` saying which. The optimizer's moments are
+    the checkpoint's, its hyperparameters (``optim.lr``, ...) this run's."""
+    if not cfg.branch_from:
+        return None
+    state = load_checkpoint(cfg.branch_from)
+    diffs = _model_differences(state, cfg, widen=False)
+    old = from_dict(state["config"]).optim
+    if old.name != cfg.optim.name:  # another optimizer has other state
+        diffs.append(f"optim.name: checkpoint {old.name!r}, this run {cfg.optim.name!r}")
+    if (old.uncertain_head_lr is None) != (cfg.optim.uncertain_head_lr is None):  # another set of param groups
+        diffs.append(f"optim.uncertain_head_lr: checkpoint {old.uncertain_head_lr!r}, this run "
+                     f"{cfg.optim.uncertain_head_lr!r} (set or null in both)")
+    if diffs:
+        raise ConfigError(f"branch_from={cfg.branch_from!r} was trained with other models than this run would build "
+                          f"({'; '.join(diffs)}): a branch continues the checkpoint's models and optimizer state, so "
+                          "set these keys as the checkpoint has them (init_from= starts from its weights alone)")
+    if cfg.collector.total_frames <= state["frames"]:
+        raise ConfigError(f"branch_from={cfg.branch_from!r} is at {state['frames']} frames, and "
+                          f"collector.total_frames={cfg.collector.total_frames} is not beyond it: the branch would "
+                          "train nothing; set collector.total_frames to the frame count the branch should reach")
     return state
 
 
@@ -197,7 +234,9 @@ def open_run(cfg: TrainConfig) -> RunFolder:
         else:
             aside = (f"resume=true, but the run has no checkpoint ({', '.join(found)} only: killed before its "
                      "first one), so it is started over")
-    warm = warm_start_state(cfg) if state is None else None  # a resumed run has its own weights
+    # a resumed run has its own weights, optimizer and clock; a new one may take them from a branch's source
+    branched = branch_state(cfg) if state is None else None
+    warm = warm_start_state(cfg) if state is None else None
     # -- prepare the folder ----------------------------------------------------------------------------
     if aside is not None:
         dest = _aside_path(run_dir)
@@ -211,10 +250,13 @@ def open_run(cfg: TrainConfig) -> RunFolder:
     frames, updates = (state["frames"], state["updates"]) if state is not None else (0, 0)
     if state is not None and cfg.logger.backend == "csv":
         truncate_csv_logs(run_dir, frames)
+    if branched is not None:  # the new folder's logs start at the branch's frame count
+        state, frames, updates = branched, branched["frames"], branched["updates"]
     run_dir.mkdir(parents=True, exist_ok=True)
     logger = make_logger(cfg, run_dir)
     write_config(cfg, run_dir)
-    return RunFolder(frames, updates, state, run_dir, ckpt_path, logger, warm)
+    state_from = None if state is None else Path(cfg.branch_from) if branched is not None else ckpt_path
+    return RunFolder(frames, updates, state, run_dir, ckpt_path, logger, warm, state_from)
 
 
 def write_config(cfg: TrainConfig, run_dir: Path) -> None:

@@ -263,9 +263,9 @@ def train(cfg: TrainConfig) -> dict:
     torch.set_num_threads(cfg.threads)
     device = check_device(cfg.device)  # before the run folder is touched: a missing GPU changes nothing there
     # the run folder: refuses to mix two runs or to resume with another config, loads the checkpoint
-    # when resuming (or init_from's for a new run), removes killed saves' temp files, opens the logger,
+    # when resuming (or branch_from's or init_from's for a new run), removes killed saves' temp files, opens the logger,
     # writes config.json (run_dir.py)
-    frames, updates, state, run_dir, ckpt_path, logger, warm = open_run(cfg)
+    frames, updates, state, run_dir, ckpt_path, logger, warm, state_from = open_run(cfg)
     torch.manual_seed(cfg.seed)
     gate = _bonus_gate(cfg, state)  # None: r~'s schedule runs on the frame count
     # a resumed run starts fresh episodes from a seed of its own (the map stays: cfg.training_map_seed)
@@ -278,16 +278,21 @@ def train(cfg: TrainConfig) -> dict:
         load_models(models, {**warm, "models": saved}, cfg.init_from)
         print(f"[laqbl_rl] run {cfg.run_name}: weights from {cfg.init_from} ({warm.get('frames', 0)} frames)",
               flush=True)
-    if state is not None:
-        load_models(models, state, ckpt_path)
+    if state is not None:  # the run's own checkpoint, or (a new run) branch_from's
+        load_models(models, state, state_from)
     trained = learner_models(models, device)  # what the update trains, on cfg.device
     learners = _make_learners(cfg, trained)
     if state is not None:
         for ln in learners:
+            # the checkpoint gives the moments, this config the hyperparameters (a branch may change optim.lr)
+            settings = [{k: v for k, v in g.items() if k != "params"} for g in ln.optim.param_groups]
             ln.optim.load_state_dict(state["optimizers"][ln.key])  # Adam moves its state to its parameters' device
+            for group, own in zip(ln.optim.param_groups, settings, strict=True):
+                group.update(own)
         set_rng_state(state["rng"])
     print(f"[laqbl_rl] run {cfg.run_name}: logs in {run_dir} ({cfg.logger.backend}), checkpoint {ckpt_path}"
-          + (f", resumed at {frames} frames" if state is not None else ""), flush=True)
+          + ("" if state is None else f", resumed at {frames} frames" if state_from == ckpt_path
+             else f", branched from {state_from} at {frames} frames"), flush=True)
 
     remaining = cfg.collector.total_frames - frames
     metrics_out: dict = {"frames": frames}
