@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from laqbl_rl.training import ConfigError, from_dict, save_checkpoint, train
+from laqbl_rl.training.checkpoint import load_policy_for_eval
 
 #: synchronous collection: an asynchronous collector's weight updates race its collection, so two resumes of one
 #: checkpoint would differ there
@@ -99,9 +100,20 @@ def test_a_branch_that_cannot_continue_the_checkpoint_is_refused_before_its_fold
     assert not (log_dir / "refused").exists()
 
 
-def test_branch_from_is_checked_at_the_door(tmp_path, trunk):
-    log_dir, _, _ = trunk
+def test_a_missing_source_is_refused_when_a_run_starts_and_not_needed_after(tmp_path, trunk):
+    """A missing ``branch_from`` file is refused before the run's folder exists; once the run has its own
+    checkpoint, its source may be gone: the run resumes, and its checkpoint evaluates."""
+    log_dir, _, a3 = trunk
     with pytest.raises(ConfigError, match="branch_from=.*no such checkpoint file"):
-        _cfg(tmp_path, "x", 2048, branch_from=str(tmp_path / "missing.pt"))
+        train(_cfg(tmp_path, "x", 2048, branch_from=str(tmp_path / "missing.pt")))
+    assert not (tmp_path / "x").exists()
     with pytest.raises(ConfigError, match="init_from and branch_from both set"):
         _cfg(tmp_path, "x", 2048, branch_from=str(log_dir / "trunk.pt"), init_from=str(log_dir / "trunk.pt"))
+    source = tmp_path / "source.pt"
+    shutil.copy(log_dir / "trunk.pt", source)
+    train(_cfg(tmp_path, "gone", 2048, branch_from=str(source)))
+    source.unlink()
+    train(_cfg(tmp_path, "gone", 3072, branch_from=str(source), resume=True))
+    assert _same_models(_ckpt(tmp_path, "gone"), a3)
+    _, _, info = load_policy_for_eval(tmp_path / "gone" / "checkpoint.pt", "grid", 2, seed=10000)
+    assert info["settings"]["map_seed"] == from_dict(TINY).training_map_seed

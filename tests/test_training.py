@@ -961,8 +961,10 @@ def test_init_from_warm_starts_a_new_run_and_refuses_other_models(tmp_path, tiny
     with pytest.raises(ConfigError, match="env.agent_centric: checkpoint False, this run True"):
         train(from_dict(view))  # the policy's input changes meaning: refused like a model setting
     assert not (tmp_path / "view").exists()
+    missing = {**base, "init_from": str(tmp_path / "missing.pt"), "logger": {**base["logger"], "exp_name": "missing"}}
     with pytest.raises(ConfigError, match="init_from=.*no such checkpoint file"):
-        from_dict({**base, "init_from": str(tmp_path / "missing.pt")})
+        train(from_dict(missing))
+    assert not (tmp_path / "missing").exists()
     # resuming: the run's own checkpoint, not init_from (changed meanwhile), gives the weights
     save_checkpoint(init, {**src, "models": {k: v + 1.0 if v.is_floating_point() else v
                                              for k, v in src["models"].items()}})

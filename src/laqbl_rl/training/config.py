@@ -287,12 +287,6 @@ class TrainConfig:
                 raise ConfigError("model.uncertain_head gates each actor head on the belief's largest weight, the "
                                   "trunk's confidence feature: set model.belief_confidence=true too")
         check_device(self.device, present=False)  # the name; train() checks the machine has it
-        if self.init_from and not Path(self.init_from).is_file():
-            raise ConfigError(f"init_from={self.init_from!r}: no such checkpoint file; give the path of a run's "
-                              "checkpoint.pt, or init_from='' to start from fresh weights")
-        if self.branch_from and not Path(self.branch_from).is_file():
-            raise ConfigError(f"branch_from={self.branch_from!r}: no such checkpoint file; give the path of a run's "
-                              "checkpoint.pt (e.g. a stage that scripts/ladder_seeds.sh kept), or branch_from=''")
         if self.branch_from and self.init_from:
             raise ConfigError("init_from and branch_from both set: init_from starts a run from a checkpoint's weights "
                               "alone (fresh optimizer, frames from 0), branch_from continues it in full; choose one")

@@ -115,6 +115,22 @@ def _model_differences(state: dict, cfg: TrainConfig, *, widen: bool) -> list[st
             and not (widen and k in widened and widened[k](old.get(k)))]
 
 
+#: what to give instead of a missing start file, per key
+_START_FILE_FIX = {"init_from": "init_from='' to start from fresh weights",
+                   "branch_from": "a stage that scripts/ladder_seeds.sh kept, or branch_from=''"}
+
+
+def _load_start_file(cfg: TrainConfig, key: str) -> dict:
+    """The checkpoint a new run starts from (``init_from`` or ``branch_from``). Checked here, when a run starts,
+    not when a config is read: a run's saved config names the file it started from, and the run must stay
+    resumable and evaluable after that file is gone."""
+    path = getattr(cfg, key)
+    if not Path(path).is_file():
+        raise ConfigError(f"{key}={path!r}: no such checkpoint file; give the path of a run's checkpoint.pt "
+                          f"({_START_FILE_FIX[key]})")
+    return load_checkpoint(path)
+
+
 def warm_start_state(cfg: TrainConfig) -> dict | None:
     """The checkpoint of ``cfg.init_from`` (``None`` without one). Its method, env name, observation view
     (``env.agent_centric``: the policy's input) and ``model.*`` settings must be this run's: otherwise a
@@ -125,7 +141,7 @@ def warm_start_state(cfg: TrainConfig) -> dict | None:
     on that feature at 0); the last two by :func:`~laqbl_rl.training.checkpoint.widen_head_inputs`."""
     if not cfg.init_from:
         return None
-    state = load_checkpoint(cfg.init_from)
+    state = _load_start_file(cfg, "init_from")
     diffs = _model_differences(state, cfg, widen=True)
     if diffs:
         raise ConfigError(f"init_from={cfg.init_from!r} was trained with other models than this run would build "
@@ -142,7 +158,7 @@ def branch_state(cfg: TrainConfig) -> dict | None:
     the checkpoint's, its hyperparameters (``optim.lr``, ...) this run's."""
     if not cfg.branch_from:
         return None
-    state = load_checkpoint(cfg.branch_from)
+    state = _load_start_file(cfg, "branch_from")
     diffs = _model_differences(state, cfg, widen=False)
     old = from_dict(state["config"]).optim
     if old.name != cfg.optim.name:  # another optimizer has other state
