@@ -205,8 +205,9 @@ class TrainConfig:
     #: branch: a new run continues this checkpoint (another run's checkpoint.pt) in full: its weights, optimizer
     #: state, frame and update counts, RNG state and bonus gate, so the new run's first episodes are the ones the
     #: source run would have drawn on resuming. Its own config may differ from the checkpoint's in anything but
-    #: the method, env name, observation view (``env.agent_centric``) and ``model.*``: a paired test of a lever
-    #: from a shared trunk (run_dir.branch_state). The folder is new; resume=true later continues its own checkpoint.
+    #: the method, env name, observation view (``env.agent_centric``), ``model.*``, ``optim.name`` and whether
+    #: ``optim.uncertain_head_lr`` is set: a paired test of a lever from a shared trunk (run_dir.branch_state).
+    #: The folder is new; resume=true later continues its own checkpoint.
     branch_from: str = ""
     env: EnvConfig = field(default_factory=EnvConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
