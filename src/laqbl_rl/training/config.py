@@ -204,10 +204,10 @@ class TrainConfig:
     init_from: str = ""
     #: branch: a new run continues this checkpoint (another run's checkpoint.pt) in full: its weights, optimizer
     #: state, frame and update counts, RNG state and bonus gate, so with the source's seed and env settings the new
-    #: run's first episodes are the ones the source would have drawn on resuming. Its own config may differ from the checkpoint's in anything but
-    #: the method, env name, observation view (``env.agent_centric``), ``model.*``, ``optim.name`` and whether
-    #: ``optim.uncertain_head_lr`` is set: a paired test of a lever from a shared trunk (run_dir.branch_state).
-    #: The folder is new; resume=true later continues its own checkpoint.
+    #: run's first episodes are the ones the source would have drawn on resuming. Its own config may differ from
+    #: the checkpoint's in anything but the method, env name, observation view (``env.agent_centric``),
+    #: ``model.*``, ``optim.name`` and whether ``optim.uncertain_head_lr`` is set: a paired test of a lever from a
+    #: shared trunk (run_dir.branch_state). The folder is new; resume=true later continues its own checkpoint.
     branch_from: str = ""
     env: EnvConfig = field(default_factory=EnvConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
