@@ -48,9 +48,9 @@ for s in "$@"; do
     .venv/bin/python -m laqbl_rl.evaluate --checkpoint "$run/checkpoint.pt" --episodes 1000 --seed 10000 --json \
        > "$run.eval.json.tmp" && mv "$run.eval.json.tmp" "$run.eval.json"
     if [[ -n ${STAGES:-} ]]; then
-      kept="${run}_$((f / 1000))k.eval.json"
+      stage="${run}_$((f / 1000))k"; kept="$stage.eval.json"
       cp "$run.eval.json" "$kept.tmp" && mv "$kept.tmp" "$kept"
-      cp "$run/checkpoint.pt" "${run}_$((f / 1000))k.pt.tmp" && mv "${run}_$((f / 1000))k.pt.tmp" "${run}_$((f / 1000))k.pt"
+      cp "$run/checkpoint.pt" "$stage.pt.tmp" && mv "$stage.pt.tmp" "$stage.pt"
       echo "$(date -u +%FT%TZ) $tag seed $s stage $f evaluated: $kept"
     fi
   done

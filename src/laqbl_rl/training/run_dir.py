@@ -101,11 +101,11 @@ def config_differences(saved: dict, cfg: TrainConfig) -> list[tuple[str, Any, An
             if old.get(k) != new.get(k) and not safe_to_change(k)]
 
 
-def _model_differences(state: dict, cfg: TrainConfig, *, widen: bool) -> list[str]:
+def _model_differences(saved: TrainConfig, cfg: TrainConfig, *, widen: bool) -> list[str]:
     """``"key: checkpoint X, this run Y"`` for each setting that fixes what the models are (the method, env name,
-    observation view ``env.agent_centric`` and ``model.*``) and differs between checkpoint ``state`` and ``cfg``.
-    ``widen``: leave out the three a warm start may switch on (see :func:`warm_start_state`)."""
-    old, new = _flat(to_dict(from_dict(state["config"]))), _flat(to_dict(cfg))
+    observation view ``env.agent_centric`` and ``model.*``) and differs between a checkpoint's config ``saved`` and
+    ``cfg``. ``widen``: leave out the three a warm start may switch on (see :func:`warm_start_state`)."""
+    old, new = _flat(to_dict(saved)), _flat(to_dict(cfg))
     widened = {"model.uncertain_head": lambda o: o is None,  # a plain head loads into both copies
                # a plain critic loads into a privileged one, heads without the confidence feature into heads
                # with it (checkpoint.widen_head_inputs)
@@ -142,7 +142,7 @@ def warm_start_state(cfg: TrainConfig) -> dict | None:
     if not cfg.init_from:
         return None
     state = _load_start_file(cfg, "init_from")
-    diffs = _model_differences(state, cfg, widen=True)
+    diffs = _model_differences(from_dict(state["config"]), cfg, widen=True)
     if diffs:
         raise ConfigError(f"init_from={cfg.init_from!r} was trained with other models than this run would build "
                           f"({'; '.join(diffs)}): set these keys as the checkpoint has them, or init_from=''")
@@ -159,8 +159,9 @@ def branch_state(cfg: TrainConfig) -> dict | None:
     if not cfg.branch_from:
         return None
     state = _load_start_file(cfg, "branch_from")
-    diffs = _model_differences(state, cfg, widen=False)
-    old = from_dict(state["config"]).optim
+    saved = from_dict(state["config"])
+    diffs = _model_differences(saved, cfg, widen=False)
+    old = saved.optim
     if old.name != cfg.optim.name:  # another optimizer has other state
         diffs.append(f"optim.name: checkpoint {old.name!r}, this run {cfg.optim.name!r}")
     if (old.uncertain_head_lr is None) != (cfg.optim.uncertain_head_lr is None):  # another set of param groups
