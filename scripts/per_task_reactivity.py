@@ -14,9 +14,10 @@ of them with each detector by default (``--p-expert 0.5``), with the checkpoint'
 
 The spread of ``gap`` over the tasks says how the run's mean gap is made: a rule that every task follows
 (each gap near the mean), or some tasks learned and others not (gaps near 1 and near 0). Prints a table and,
-with ``--json PATH``, writes ``{"checkpoint", "checkpoint_frames", "task_sampler", "episodes_per_task", "tasks":
-[...]}``. Every task is evaluated with the same weights: a copy of the checkpoint taken at the start (a run
-that is still training may rewrite the original meanwhile).
+with ``--json PATH``, writes ``{"checkpoint", "checkpoint_frames", "task_sampler", "map_seed", "episodes_per_task",
+"seed", "p_expert", "tasks": [...]}`` (``map_seed``: the checkpoint's map, which ``scripts/habit_vs_objective.py``
+checks against the objective's). Every task is evaluated with the same weights: a copy of the checkpoint taken at
+the start (a run that is still training may rewrite the original meanwhile).
 
     .venv/bin/python scripts/per_task_reactivity.py \
         --checkpoint runs/ladder_r16scratch/ladder2_ours_seed3/checkpoint.pt --episodes 100 \
@@ -37,7 +38,9 @@ from _diagnostic_cli import diagnostic_parser, parse_diagnostic_args
 
 from laqbl_rl.evaluate import evaluate
 from laqbl_rl.ltl.samplers import make_sampler, parse_subset_spec
+from laqbl_rl.sweep.results import write_atomic
 from laqbl_rl.training.checkpoint import load_checkpoint, load_policy_for_eval
+from laqbl_rl.training.config import from_dict
 
 FIELDS = {"return": "return_mean", "rct": "reactivity_accuracy", "success": "success_rate",
           "expert_queried_ab": "expert/queried_ab", "beginner_queried_ab": "beginner/queried_ab",
@@ -96,7 +99,8 @@ def main(argv=None) -> int:
         with tempfile.TemporaryDirectory() as folder:
             checkpoint, state = snapshot(args.checkpoint, folder)
             frames = int(state["frames"])
-            spec = args.task_sampler or state["config"]["env"]["task_sampler"]
+            cfg = from_dict(state["config"])
+            spec = args.task_sampler or cfg.env.task_sampler
             n = subset_size(spec, args.checkpoint)
             rows = per_task(checkpoint, spec, n, args.episodes, args.seed, args.num_envs, args.p_expert)
     except (ValueError, FileNotFoundError, RuntimeError) as e:
@@ -108,11 +112,9 @@ def main(argv=None) -> int:
           f"{sum(g <= 0.1 for g in gaps)}")
     if args.json:
         out = {"checkpoint": args.checkpoint, "checkpoint_frames": frames, "task_sampler": spec,
-               "episodes_per_task": args.episodes,
+               "map_seed": cfg.training_map_seed, "episodes_per_task": args.episodes,
                "seed": args.seed, "p_expert": args.p_expert, "tasks": rows}
-        with open(args.json + ".tmp", "w") as f:
-            json.dump(out, f, indent=1)
-        os.replace(args.json + ".tmp", args.json)
+        write_atomic(args.json, json.dumps(out, indent=1))
     return 0
 
 

@@ -32,6 +32,7 @@ def test_each_row_is_the_evaluation_of_that_task_alone(subset_checkpoint, tmp_pa
     tasks = make_sampler("grid_subset_2").tasks
     assert result["task_sampler"] == "grid_subset_2" and [r["task"] for r in result["tasks"]] == [0, 1]
     assert result["checkpoint_frames"] == 2048 and result["checkpoint"] == subset_checkpoint
+    assert result["map_seed"] == 0  # the run's seed (0, the default), its map
     for k, row in enumerate(result["tasks"]):
         assert row["formula"] == str(tasks[k].formula) and row["uncertain"] == str(tasks[k].uncertain)
         env, policy, _ = load_policy_for_eval(subset_checkpoint, None, 3, 10000, task_sampler=f"grid_subset_2@{k}",
