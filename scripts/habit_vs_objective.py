@@ -17,9 +17,9 @@ ab cell was read with both detectors (``gap`` finite):
         docs/results/curriculum_r64_scratch/per_task_r16stop1m_seed3_3000k.json
 
 The two files must describe the same tasks (the subset and each task's formula are compared) and the same map
-(compared when the per-task file records its ``map_seed``, as ``per_task_reactivity.py`` does since it has
-written it; an older file without it is taken on trust, with a note on stderr). ``--json`` prints one JSON
-object per checkpoint instead of the table.
+(compared when the per-task file records its ``map_seed``, as the files of ``per_task_reactivity.py`` do from
+the thirty-second session on; an older file without it is taken on trust, with a note on stderr). ``--json``
+prints one JSON object per checkpoint instead of the table.
 """
 
 from __future__ import annotations
