@@ -26,10 +26,9 @@ import torch
 
 from laqbl_rl.ltl.samplers import make_sampler
 from laqbl_rl.objective import objective_table
+from laqbl_rl.policies.scripted import SCRIPTED_POLICIES
 from laqbl_rl.sweep.results import write_atomic
 from laqbl_rl.training.advantage import DISCOUNT_MODES
-
-POLICIES = ("through", "avoid", "reactive", "switch")
 
 
 def objective_rows(n: int, map_seed: int, episodes: int, seed: int, gammas: list[float], clock: str,
@@ -39,7 +38,7 @@ def objective_rows(n: int, map_seed: int, episodes: int, seed: int, gammas: list
     tasks = make_sampler(f"grid_subset_{n}").tasks
     discounts = tuple((g, clock) for g in gammas)
     for k in range(n) if only is None else only:
-        table = objective_table(discounts, episodes, seed=seed, policies=POLICIES, p_expert=p_expert,
+        table = objective_table(discounts, episodes, seed=seed, policies=SCRIPTED_POLICIES, p_expert=p_expert,
                                 query_failure_prob=query_failure_prob, task_sampler=f"grid_subset_{n}@{k}",
                                 map_seed=map_seed)
         row = {"task": k, "formula": str(tasks[k].formula)}

@@ -7,6 +7,7 @@ from _scripts import load_script
 
 from laqbl_rl.ltl.samplers import make_sampler
 from laqbl_rl.objective import objective_table
+from laqbl_rl.policies.scripted import SCRIPTED_POLICIES
 
 
 def test_each_row_is_the_objective_of_that_task_alone_on_the_map(tmp_path, capsys):
@@ -30,7 +31,7 @@ def test_each_row_is_the_objective_of_that_task_alone_on_the_map(tmp_path, capsy
         for policy in ("through", "switch"):
             assert row[f"{policy}@0.9"] == pytest.approx(alone[policy][(0.9, "per_decision")])
             assert row[f"{policy}_return"] == pytest.approx(alone[policy]["return"])
-        for policy in script.POLICIES:  # gamma 1 discounts nothing; gamma 0.9 discounts the rewards after the start
+        for policy in SCRIPTED_POLICIES:  # gamma 1 discounts nothing; gamma 0.9 discounts the rewards after the start
             assert row[f"{policy}@1.0"] == pytest.approx(row[f"{policy}_return"])
             assert row[f"{policy}@0.9"] < row[f"{policy}@1.0"]
 
