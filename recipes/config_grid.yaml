@@ -51,6 +51,10 @@ collector:
   guided_approach_leave_moves: 8  # moves, l uniform in 0..L_a, L_a from 0 to this over
   guided_approach_leave_frames: 300000  # this many frames: README "Guided switches"
   guided_stop_frames: 0  # from this many frames on, neither guide starts a walk (0: guide throughout)
+  task_priority_temperature: null  # beyond the paper: draw a task subset's tasks by how little their choice follows
+  task_priority_uniform: 0.2  # the reading (T, small: concentrated; null: uniform), rho of them uniformly, the
+  task_priority_window: 50  # counts decayed over this many updates, from this frame count on (needs
+  task_priority_start: 0  # async_collection=false and env.task_sampler=grid_subset_<n>): README "Task priority"
 
 loss:
   gamma: 0.99            # per own decision of each actor (discount); LTL2Action 0.94 (README, "The objective check")

@@ -41,6 +41,9 @@ COMPLETED_UNCERTAIN = "completed_uncertain"  #: bool [B]: ended by a belief bran
 TRUTH_UNCERTAIN = "truth_uncertain"  #: bool [B]: the truth completed the uncertain disjunct (r~ paid)
 PRUNED_MASS = "pruned_mass"  #: float32 [B]: belief mass dropped by the K cap this episode
 COMPLETED_WEIGHT = "completed_weight"  #: float32 [B]: at the end, the belief of the branches that became true
+#: int64 [B]: the index of the episode's task among its sampler's fixed tasks (``grid_subset_<n>``, ``fig4``, ...;
+#: what a task priority counts by); -1 where the sampler draws from an open space (``grid``)
+TASK_INDEX = "task_index"
 
 REWARD = "reward"
 DONE = "done"

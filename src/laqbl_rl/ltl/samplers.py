@@ -13,6 +13,7 @@ Progression can make a formula *larger* than the task (until chains: :func:`max_
 
 from __future__ import annotations
 
+import math
 import random
 import re
 from collections.abc import Callable, Sequence
@@ -224,13 +225,36 @@ SECTION_VA_TASKS: tuple[tuple[str, str], ...] = (
 
 
 class _TaskChoice:
-    """A uniform choice among the fixed tuple ``self.tasks`` at every episode (what FixedTaskSampler and
-    TaskSubsetSampler share)."""
+    """A choice among the fixed tuple ``self.tasks`` at every episode (what FixedTaskSampler and
+    TaskSubsetSampler share): uniform (``rng.choice``, the draws of earlier versions) until
+    :meth:`set_weights` gives the tasks weights (a trainer's task priority,
+    :mod:`laqbl_rl.training.task_priority`), then in proportion to them (``rng.choices``)."""
 
     tasks: tuple[Task, ...]
+    weights: tuple[float, ...] | None = None  #: per task, in the order of ``tasks``; None: uniform
 
     def __call__(self, rng: random.Random) -> Task:
-        return rng.choice(self.tasks)
+        return self.tasks[self.draw_index(rng)]
+
+    def draw_index(self, rng: random.Random) -> int:
+        """The index in ``tasks`` of the next episode's task (``__call__`` draws the same way)."""
+        if self.weights is None:
+            return rng.choice(range(len(self.tasks)))  # the draw of rng.choice(self.tasks)
+        return rng.choices(range(len(self.tasks)), weights=self.weights)[0]
+
+    def set_weights(self, weights: Sequence[float] | None) -> None:
+        """Draw task ``k`` with probability ``weights[k] / sum(weights)`` from now on (``None``: uniform again).
+        One finite weight >= 0 per task, not all 0; anything else raises ``ValueError``."""
+        if weights is None:
+            self.weights = None
+            return
+        w = tuple(float(x) for x in weights)
+        if len(w) != len(self.tasks):
+            raise ValueError(f"set_weights: {len(w)} weights for {len(self.tasks)} tasks; give one per task, in "
+                             f"the order of the sampler's tasks")
+        if not all(math.isfinite(x) and x >= 0.0 for x in w) or sum(w) <= 0.0:
+            raise ValueError(f"set_weights: weights must be finite, >= 0 and not all 0, got {list(w)}")
+        self.weights = w
 
     def count(self) -> int:
         return len(set(t.formula for t in self.tasks))

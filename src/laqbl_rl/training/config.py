@@ -94,6 +94,14 @@ class CollectorConfig:
     #: to the agent, so without a stop the agent never makes a choice whose path is longer than L itself
     #: (docs/reactivity_log.md, "Sixteen tasks over seeds, and the gap task by task")
     guided_stop_frames: int = 0
+    #: task priority (beyond the paper, a training aid: README "Task priority", training.task_priority): draw each
+    #: episode's task of a fixed set (env.task_sampler=grid_subset_<n>) in proportion to how little the agent's
+    #: choice after an ab reading follows the reading on it; this is T, the temperature of the weights (small:
+    #: concentrated on the tasks with the smallest reactive gap); null: uniform draws, the paper's training
+    task_priority_temperature: float | None = None
+    task_priority_uniform: float = 0.2  #: rho: the share of episodes still drawn uniformly (every task keeps rho/n)
+    task_priority_window: int = 50  #: the switch counts' decay, as an effective window in updates
+    task_priority_start: int = 0  #: the frame count from which the weights are applied (counted from the start)
 
 
 @dataclass
@@ -358,6 +366,8 @@ class TrainConfig:
             raise ConfigError(f"collector.guided_stop_frames={self.collector.guided_stop_frames} stops the guides, "
                               "but none is on (collector.guided_switch_prob and guided_approach_prob are 0): set "
                               "collector.guided_stop_frames=0, or turn a guide on")
+        if self.collector.task_priority_temperature is not None:
+            self._check_task_priority()
         for name, value in (("env.max_support", self.env.max_support), ("env.max_steps", self.env.max_steps)):
             if value < 1:
                 raise ConfigError(f"{name} must be >= 1, got {value}")
@@ -414,6 +424,34 @@ class TrainConfig:
             raise ConfigError(f"logger.backend={self.logger.backend!r}: choose csv, tensorboard or none")
         return self
 
+    def _check_task_priority(self) -> None:
+        """``collector.task_priority_*`` (training.task_priority): values in range, the trainer's own env, a
+        sampler of fixed tasks."""
+        c = self.collector
+        if not c.task_priority_temperature > 0:
+            raise ConfigError(f"collector.task_priority_temperature={c.task_priority_temperature}: the weights' "
+                              "temperature must be > 0 (e.g. 0.3; larger is closer to uniform), or null for uniform "
+                              "task draws")
+        if not 0.0 <= c.task_priority_uniform <= 1.0:
+            raise ConfigError(f"collector.task_priority_uniform={c.task_priority_uniform}: the share of episodes "
+                              "drawn uniformly must be in [0, 1]")
+        if c.task_priority_window < 1:
+            raise ConfigError(f"collector.task_priority_window={c.task_priority_window}: the decay's window in "
+                              "updates must be >= 1")
+        if c.task_priority_start < 0:
+            raise ConfigError(f"collector.task_priority_start={c.task_priority_start} must be >= 0 (frames)")
+        if c.async_collection:
+            raise ConfigError("collector.task_priority_temperature needs collector.async_collection=false: the "
+                              "trainer sets the task weights on the env it collects with, which a worker "
+                              "process's copy is not")
+        sampler = task_sampler_of(self.env)
+        tasks = getattr(sampler, "tasks", ())
+        if not hasattr(sampler, "set_weights") or len(tasks) < 2:
+            raise ConfigError(f"collector.task_priority_temperature weighs a fixed set of tasks; "
+                              f"env.task_sampler={self.env.task_sampler!r} has "
+                              f"{'an open space' if not tasks else f'{len(tasks)} task'}: use grid_subset_<n> "
+                              "(n >= 2), fig4 or section_va, or set collector.task_priority_temperature=null")
+
 
 def check_device(device: str, *, present: bool = True) -> torch.device:
     """``device`` (the ``device`` key) as a ``torch.device``; a :class:`ConfigError` naming the fix when it is not a
@@ -439,8 +477,14 @@ def check_device(device: str, *, present: bool = True) -> torch.device:
 
 
 def _largest_formula(env: EnvConfig) -> int:
-    """``max_formula_size()`` of the task sampler the env of ``env`` gets (0 if the sampler cannot tell);
-    a sampler that cannot be built is a :class:`ConfigError` naming ``env.task_sampler`` and ``env.depth``."""
+    """``max_formula_size()`` of the task sampler the env of ``env`` gets (0 if the sampler cannot tell)."""
+    size_of = getattr(task_sampler_of(env), "max_formula_size", None)
+    return size_of() if callable(size_of) else 0
+
+
+def task_sampler_of(env: EnvConfig):
+    """The task sampler the env of ``env`` gets; one that cannot be built is a :class:`ConfigError` naming
+    ``env.task_sampler`` and ``env.depth``."""
     from ..envs.factory import resolve_sampler
     from ..ltl.samplers import GridTaskSampler
 
@@ -458,8 +502,7 @@ def _largest_formula(env: EnvConfig) -> int:
         sampler = resolve_sampler(env.task_sampler, default, props, env.depth)
     except ValueError as e:
         raise ConfigError(f"env.task_sampler={env.task_sampler!r} with env.depth={env.depth!r}: {e}") from None
-    size_of = getattr(sampler, "max_formula_size", None)
-    return size_of() if callable(size_of) else 0
+    return sampler
 
 
 def _build(cls, data: dict[str, Any], path: str):

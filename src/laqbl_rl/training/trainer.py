@@ -39,9 +39,10 @@ from .checkpoint import (
     set_rng_state,
     widen_head_inputs,
 )
-from .config import TrainConfig, check_device, to_dict
+from .config import TrainConfig, check_device, task_sampler_of, to_dict
 from .guided import GUIDED, GuidedSwitch, leave_schedule
 from .run_dir import open_run
+from .task_priority import TaskPriority
 
 __all__ = ["AgentModels", "build_models", "copy_weights_", "decision_weights", "learner_models", "make_env_for",
            "ppo_step", "set_bonus_clock", "train", "update_actor"]
@@ -268,6 +269,7 @@ def train(cfg: TrainConfig) -> dict:
     frames, updates, state, run_dir, ckpt_path, logger, warm, state_from = open_run(cfg)
     torch.manual_seed(cfg.seed)
     gate = _bonus_gate(cfg, state)  # None: r~'s schedule runs on the frame count
+    priority = _task_priority(cfg, state)  # None: tasks drawn uniformly
     # a resumed run starts fresh episodes from a seed of its own (the map stays: cfg.training_map_seed)
     env = make_env_for(cfg, cfg.env.num_envs, cfg.seed + 1_000_003 * updates, map_seed=cfg.training_map_seed,
                        frames_done=frames if gate is None else gate.clock)
@@ -309,6 +311,8 @@ def train(cfg: TrainConfig) -> dict:
                                  route=cfg.collector.guided_switch_route, after=cfg.collector.guided_switch_after,
                                  leave_from=cfg.collector.guided_switch_leave_from)
         stop_guides_if_due(behaviour, cfg, frames)
+    if priority is not None:
+        apply_task_priority(env, priority, cfg, frames)
     collector = make_collector(cfg, env, behaviour, total, seed=cfg.seed + 1_000_003 * updates,
                                frames_done=frames)
     bar = _progress(cfg, frames)
@@ -318,7 +322,8 @@ def train(cfg: TrainConfig) -> dict:
         save_checkpoint(ckpt_path, {"models": models.state_dict(), "frames": frames, "updates": updates,
                                     "optimizers": {ln.key: ln.optim.state_dict() for ln in learners},
                                     "rng": rng_state(), "config": to_dict(cfg),
-                                    **({} if gate is None else {"bonus_gate": gate.state_dict()})})
+                                    **({} if gate is None else {"bonus_gate": gate.state_dict()}),
+                                    **({} if priority is None else {"task_priority": priority.state_dict()})})
 
     try:
         for batch in collector:
@@ -336,6 +341,9 @@ def train(cfg: TrainConfig) -> dict:
                 set_bonus_clock(env, gate.clock)
             frames += batch.numel()
             updates += 1
+            if priority is not None:  # the counts of this batch's episodes; the weights for the next resets
+                priority.update(batch)
+                apply_task_priority(env, priority, cfg, frames)
             if isinstance(behaviour, GuidedSwitch):  # backward: L (and the approaches' L_a) grow
                 behaviour.leave_max = guided_leave_max(cfg, frames)
                 behaviour.approach_leave_max = guided_approach_leave_max(cfg, frames)
@@ -344,7 +352,8 @@ def train(cfg: TrainConfig) -> dict:
             now = time.perf_counter()
             fps = batch.numel() / (now - t_last)
             t_last = now
-            metrics_out = _log(logger, frames, episodes.summary(), losses, fps, batch, cfg, bonus_frames, gate)
+            metrics_out = _log(logger, frames, episodes.summary(), losses, fps, batch, cfg, bonus_frames, gate,
+                               priority)
             if bar is not None:
                 bar.update(batch.numel())
                 bar.set_postfix(ret=f"{metrics_out.get('return_mean', float('nan')):.3f}", fps=f"{fps:.0f}")
@@ -419,6 +428,29 @@ def _bonus_gate(cfg: TrainConfig, state: dict | None) -> BonusGate | None:
     return gate
 
 
+def _task_priority(cfg: TrainConfig, state: dict | None) -> TaskPriority | None:
+    """The run's task priority (``collector.task_priority_temperature``), with a resumed run's counts; None
+    without one. A run branched from one without a priority starts from empty counts."""
+    c = cfg.collector
+    if c.task_priority_temperature is None:
+        return None
+    n = len(task_sampler_of(cfg.env).tasks)
+    priority = TaskPriority(n, cfg.env.num_envs, c.task_priority_temperature, c.task_priority_uniform,
+                            c.task_priority_window)
+    if state is not None and "task_priority" in state:
+        priority.load_state_dict(state["task_priority"])
+    return priority
+
+
+def apply_task_priority(env, priority: TaskPriority, cfg: TrainConfig, frames: int) -> None:
+    """From ``collector.task_priority_start`` frames on, set the priority's weights on the task sampler of
+    ``env``'s :class:`~laqbl_rl.transforms.BeliefProgression` (the episodes it resets from now on)."""
+    if frames < cfg.collector.task_priority_start:
+        return
+    sampler = belief_transform_of(env, needed_by="the task priority").task_sampler
+    sampler.set_weights(priority.weights.tolist())
+
+
 def set_bonus_clock(env, frames: int) -> None:
     """Set the bonus schedule's clock of ``env``'s :class:`~laqbl_rl.transforms.BeliefProgression`: the
     episodes it resets from now on pay r~ annealed at ``frames`` (it counts on from there as it steps)."""
@@ -430,7 +462,8 @@ def set_bonus_clock(env, frames: int) -> None:
 
 
 def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, cfg: TrainConfig,
-         bonus_frames: int | None = None, gate: BonusGate | None = None) -> dict:
+         bonus_frames: int | None = None, gate: BonusGate | None = None,
+         priority: TaskPriority | None = None) -> dict:
     out: dict[str, float] = {"frames": frames, "fps": fps}
     for k, v in episodes.items():
         if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v)):
@@ -443,6 +476,10 @@ def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, c
             out["train/bonus_gate_rate"] = gate.rate
         out["train/bonus_gate_open"] = float(gate.is_open)
         out["train/bonus_clock"] = float(gate.clock)
+    if priority is not None:  # after this update: each task's reactive gap and its weight (applied or not yet)
+        for k, (g, w) in enumerate(zip(priority.gap.tolist(), priority.weights.tolist(), strict=True)):
+            out[f"task_priority/gap_{k}"] = g
+            out[f"task_priority/weight_{k}"] = w
     phase = batch.get(keys.PHASE, None)
     if phase is not None and keys.QUERY in batch.keys():
         on_query = phase == QUERY_PHASE

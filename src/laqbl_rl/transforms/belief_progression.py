@@ -25,6 +25,9 @@ key                        shape / dtype       meaning
 ``completed_weight``       [B] float32         on the terminating step: the belief of the branches that
                                                became true (< 1: the agent ended its episode on a
                                                branch it only partly believed; 0 on other steps)
+``task_index``             [B] int64           the episode's task among the sampler's fixed ``tasks``
+                                               (``grid_subset_<n>``, ``fig4``: 0 .. n-1); -1 where the
+                                               sampler has none (``grid``)
 =========================  ==================  =========================================================
 
 Inputs: ``evidence`` (what reaches the belief, from a query transform), falling back to
@@ -35,7 +38,8 @@ Variants: ``most_likely=False`` is LAQBL's belief; ``most_likely=True`` is the L
 (the support is the single most likely progression; K = 1 slot is written).
 
 The tasks come from ``task_sampler`` (a :data:`laqbl_rl.ltl.samplers.TaskSampler`) with this transform's
-own seeded :class:`random.Random`. The per-env state round-trips through ``state_dict()``.
+own seeded :class:`random.Random` (a sampler of fixed tasks through its ``draw_index``, which also gives
+``task_index``). The per-env state round-trips through ``state_dict()``.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ import random
 from collections.abc import Sequence
 
 import torch
-from torchrl.data import Binary, Bounded, Composite
+from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from .. import keys
@@ -109,7 +113,8 @@ class BeliefProgression(Transform):
         super().__init__(in_keys=[keys.EVIDENCE, keys.LABELS],
                          out_keys=[keys.BELIEF_TOKENS, keys.BELIEF_PARENTS, keys.BELIEF_EDGE_TYPES, keys.BELIEF_WEIGHTS,
                                    keys.BELIEF_MASK, keys.TRUTH_SLOT, keys.PRUNED_MASS, *_BOOL_OUT,
-                                   keys.COMPLETED_WEIGHT, keys.REWARD, keys.TERMINATED, keys.DONE])
+                                   keys.COMPLETED_WEIGHT, keys.TASK_INDEX, keys.REWARD, keys.TERMINATED,
+                                   keys.DONE])
         if max_support < 1:
             raise ValueError(f"max_support (K) must be >= 1, got {max_support}")
         self.propositions = tuple(propositions)
@@ -158,6 +163,7 @@ class BeliefProgression(Transform):
             keys.TRUTH_SLOT: torch.zeros(b, k, dtype=torch.bool),
         }
         self._pruned = torch.zeros(b)
+        self._task_index = torch.full((b,), -1, dtype=torch.int64)
         self.episodes = [None] * b  # type: ignore[list-item]
         self._stable = [False] * b
 
@@ -209,6 +215,7 @@ class BeliefProgression(Transform):
         for k, v in self._belief_buffers.items():
             td.set(k, v.to(device, copy=True))
         td.set(keys.PRUNED_MASS, self._pruned.to(device, copy=True))
+        td.set(keys.TASK_INDEX, self._task_index.to(device, copy=True))
 
     # -- TorchRL hooks -----------------------------------------------------------------------------
     def _reset(self, tensordict, tensordict_reset):
@@ -216,8 +223,13 @@ class BeliefProgression(Transform):
         if len(self.episodes) != b:
             self._allocate(b)
         mask = reset_mask(tensordict, b, self)
+        draw_index = getattr(self.task_sampler, "draw_index", None)  # a sampler of fixed tasks
         for i in mask.nonzero().squeeze(-1).tolist():
-            task = self.task_sampler(self.rng)
+            if draw_index is None:
+                task, self._task_index[i] = self.task_sampler(self.rng), -1
+            else:
+                k = draw_index(self.rng)
+                task, self._task_index[i] = self.task_sampler.tasks[k], k
             self.encoder.vocabulary.check(task.formula)
             self.episodes[i] = EpisodeBelief(task, self.current_bonus, self.max_support, self.most_likely)
             self._stable[i] = False
@@ -337,6 +349,7 @@ class BeliefProgression(Transform):
         observation_spec[keys.TRUTH_SLOT] = Binary(n=None, shape=(*shape, k), dtype=torch.bool)
         observation_spec[keys.PRUNED_MASS] = Bounded(0.0, 1.0, shape=shape, dtype=torch.float32)
         observation_spec[keys.COMPLETED_WEIGHT] = Bounded(0.0, 1.0, shape=shape, dtype=torch.float32)
+        observation_spec[keys.TASK_INDEX] = Unbounded(shape=shape, dtype=torch.int64)
         for key in _BOOL_OUT:
             observation_spec[key] = Binary(n=None, shape=shape, dtype=torch.bool)
         return observation_spec
@@ -348,6 +361,7 @@ class BeliefProgression(Transform):
             "rng": self.rng.getstate(),
             "buffers": {k: v.clone() for k, v in self._belief_buffers.items()},
             "pruned": None if getattr(self, "_pruned", None) is None else self._pruned.clone(),
+            "task_index": None if getattr(self, "_task_index", None) is None else self._task_index.clone(),
         }
 
     def set_extra_state(self, state):
@@ -357,6 +371,9 @@ class BeliefProgression(Transform):
         self._belief_buffers = {k: v.clone() for k, v in state["buffers"].items()}
         if state["pruned"] is not None:
             self._pruned = state["pruned"].clone()
+        saved = state.get("task_index")  # None in a state saved before task_index existed: unknown (-1)
+        self._task_index = (saved.clone() if saved is not None
+                            else torch.full((len(self.episodes),), -1, dtype=torch.int64))
         if keys.TRUTH_SLOT not in self._belief_buffers and keys.BELIEF_MASK in self._belief_buffers:
             # a state saved before truth_slot existed: rebuild it from the episodes
             self._belief_buffers[keys.TRUTH_SLOT] = torch.zeros_like(self._belief_buffers[keys.BELIEF_MASK])
