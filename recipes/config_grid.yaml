@@ -54,7 +54,8 @@ collector:
   task_priority_temperature: null  # beyond the paper: draw a task subset's tasks by how little their choice follows
   task_priority_uniform: 0.2  # the reading (T, small: concentrated; null: uniform), rho of them uniformly, the
   task_priority_window: 50  # counts decayed over this many updates, from this frame count on (needs
-  task_priority_start: 0  # async_collection=false and env.task_sampler=grid_subset_<n>): README "Task priority"
+  task_priority_start: 0  # async_collection=false and env.task_sampler=grid_subset_<n>): README "Task priority";
+  task_priority_prior_episodes: 5.0  # a task measured on few episodes has its gap shrunk towards 0 by this many
 
 loss:
   gamma: 0.99            # per own decision of each actor (discount); LTL2Action 0.94 (README, "The objective check")

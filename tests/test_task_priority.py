@@ -49,6 +49,7 @@ def test_priority_weights_bad_arguments(args, message):
 @pytest.mark.parametrize("kwargs, message", [
     ({"n_tasks": 1}, r"at least 2 tasks"),
     ({"window": 0}, r"window \(updates\) must be >= 1"),
+    ({"prior_episodes": -1.0}, r"prior_episodes \(m\) must be >= 0"),
     ({"temperature": -1.0}, r"temperature must be > 0"),
 ])
 def test_task_priority_bad_arguments(kwargs, message):
@@ -97,9 +98,21 @@ def test_counts_by_task_and_kind_without_guided_switches():
     # [task, kind (Expert, Beginner), (ab episodes, switched)]
     assert c[2].tolist() == [[1.0, 0.0], [2.0, 1.0]]
     assert c[0].tolist() == [[1.0, 0.0], [0.0, 0.0]] and c[1].tolist() == [[0.0, 0.0], [0.0, 0.0]]
-    q = lambda s, a: (s + 0.5) / (a + 1)
-    assert p.gap.tolist() == pytest.approx([q(0, 0) - q(0, 1), 0.0, q(1, 2) - q(0, 1)])
+    # task 2: shares 1/2 (Beginner) and 0/1 (Expert), n = min(1, 2) = 1, shrunk by 1 / (1 + m), m = 5;
+    # task 0 has no Beginner episode (n = 0): gap 0, as task 1 without any
+    assert p.gap.tolist() == pytest.approx([0.0, 0.0, 0.5 / 6])
     assert torch.allclose(p.weights, priority_weights(p.gap, 1.0, 0.0))
+    p.prior_episodes = 0.0  # no shrinking: the raw difference of the shares where both kinds have episodes
+    assert p.gap.tolist() == pytest.approx([0.0, 0.0, 0.5])
+
+
+def test_a_task_whose_beginner_choice_is_unmeasured_keeps_its_full_score():
+    """Task 0: many Expert episodes that went through and almost no unguided Beginner one (every Beginner
+    reading guided, a long switch): gap ~0, the largest weight. Task 1: the choice follows the reading."""
+    p = TaskPriority(2, num_envs=1, temperature=0.5, uniform=0.0)
+    p.counts = torch.tensor([[[30.0, 0.0], [0.3, 0.0]], [[30.0, 3.0], [30.0, 27.0]]], dtype=torch.float64)
+    assert p.gap.tolist() == pytest.approx([0.0, 0.8 * 30 / 35])
+    assert float(p.weights[0]) > 0.9
 
 
 def test_a_guided_switch_is_remembered_across_batches_and_counts_decay():
@@ -180,6 +193,8 @@ PRIORITY = {"task_priority_temperature": 0.5}
      r"task_priority_window=0"),
     ({"collector": {**SYNC, **PRIORITY, "task_priority_start": -1}, "env": {"task_sampler": "grid_subset_4"}},
      r"task_priority_start=-1"),
+    ({"collector": {**SYNC, **PRIORITY, "task_priority_prior_episodes": -1.0},
+      "env": {"task_sampler": "grid_subset_4"}}, r"task_priority_prior_episodes=-1\.0 must be >= 0"),
     ({"collector": PRIORITY, "env": {"task_sampler": "grid_subset_4"}}, r"needs collector\.async_collection=false"),
     ({"collector": {**SYNC, **PRIORITY}}, r"env\.task_sampler='grid' has an open space: use grid_subset_<n>"),
     ({"collector": {**SYNC, **PRIORITY}, "env": {"task_sampler": "grid_subset_4@1"}}, r"has 1 task: use"),
@@ -193,7 +208,9 @@ def test_the_trainer_applies_saves_and_resumes_the_priority(tmp_path, monkeypatc
     applied = []
     real_set = TaskSubsetSampler.set_weights
     monkeypatch.setattr(TaskSubsetSampler, "set_weights", lambda self, w: (applied.append(list(w)), real_set(self, w)))
-    monkeypatch.setattr(TaskPriority, "update", lambda self, batch: self.counts[0, 1].add_(torch.tensor([1.0, 1.0])))
+    # each update: one pretend Beginner episode that switched and one Expert episode that went through, task 0
+    pretend = torch.tensor([[1.0, 0.0], [1.0, 1.0]], dtype=torch.float64)
+    monkeypatch.setattr(TaskPriority, "update", lambda self, batch: self.counts[0].add_(pretend))
     cfg = from_dict({"env": {"num_envs": 8, "task_sampler": "grid_subset_4"},
                      "collector": {**SYNC, **PRIORITY, "task_priority_start": 2048, "task_priority_uniform": 0.0},
                      "logger": {"log_dir": str(tmp_path), "exp_name": "prio", "progress_bar": False}})
@@ -201,8 +218,8 @@ def test_the_trainer_applies_saves_and_resumes_the_priority(tmp_path, monkeypatc
     # start 2048: not at frames 0 and 1024, applied after the 2nd and the 3rd update
     assert len(applied) == 2
     state = load_checkpoint(tmp_path / "prio" / "checkpoint.pt")
-    assert state["task_priority"]["counts"][0, 1].tolist() == [3.0, 3.0]  # one pretend switch per update
-    gap0 = (3.5 / 4) - 0.5  # task 0: a Beginner switch share of 3.5/4, the Expert's the prior's 0.5
+    assert state["task_priority"]["counts"][0].tolist() == [[3.0, 0.0], [3.0, 3.0]]
+    gap0 = (1.0 - 0.0) * 3 / (3 + 5)  # task 0: shares 1 and 0 on 3 episodes each, m = 5
     assert out["task_priority/gap_0"] == pytest.approx(gap0) and out["task_priority/gap_1"] == 0.0
     weights = [out[f"task_priority/weight_{k}"] for k in range(4)]
     assert weights == pytest.approx(applied[-1]) and sum(weights) == pytest.approx(1.0)
@@ -210,5 +227,5 @@ def test_the_trainer_applies_saves_and_resumes_the_priority(tmp_path, monkeypatc
     data = {**state["config"], "resume": True, "collector": {**state["config"]["collector"], "total_frames": 4096}}
     train(from_dict(data))
     after = load_checkpoint(tmp_path / "prio" / "checkpoint.pt")
-    assert after["task_priority"]["counts"][0, 1].tolist() == [4.0, 4.0]  # resumed from the saved counts
+    assert after["task_priority"]["counts"][0].tolist() == [[4.0, 0.0], [4.0, 4.0]]  # resumed from the saved counts
     assert len(applied) == 4  # the resumed run applies at its start (frames 3072 >= 2048) and after its update

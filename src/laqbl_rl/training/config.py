@@ -102,6 +102,7 @@ class CollectorConfig:
     task_priority_uniform: float = 0.2  #: rho: the share of episodes still drawn uniformly (every task keeps rho/n)
     task_priority_window: int = 50  #: the switch counts' decay, as an effective window in updates
     task_priority_start: int = 0  #: the frame count from which the weights are applied (counted from the start)
+    task_priority_prior_episodes: float = 5.0  #: m: pseudo-episodes shrinking a sparsely measured task's gap to 0
 
 
 @dataclass
@@ -438,6 +439,9 @@ class TrainConfig:
         if c.task_priority_window < 1:
             raise ConfigError(f"collector.task_priority_window={c.task_priority_window}: the decay's window in "
                               "updates must be >= 1")
+        if not c.task_priority_prior_episodes >= 0:
+            raise ConfigError(f"collector.task_priority_prior_episodes={c.task_priority_prior_episodes} must be >= 0 "
+                              "(pseudo-episodes; 0: no shrinking)")
         if c.task_priority_start < 0:
             raise ConfigError(f"collector.task_priority_start={c.task_priority_start} must be >= 0 (frames)")
         if c.async_collection:

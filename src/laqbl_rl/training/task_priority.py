@@ -17,12 +17,18 @@ script's choice, not the agent's), per detector kind ``d`` (Expert, Beginner), d
 
 with ``delta = 1 - 1 / window`` per update (an effective window of ``window`` updates). A switched
 episode completed, in the belief, a disjunct other than the uncertain one (the metric table's
-``<kind>/switched_after_ab``). The switch shares, with half a switch in one pseudo-episode as prior,
+``<kind>/switched_after_ab``). With the switch shares ``q_kd = S_kd / A_kd`` (0 where ``A_kd = 0``) and
+``n_k = min(A_k,Expert, A_k,Beginner)``, the reactive gap of task k is
 
-    q_kd = (S_kd + 1/2) / (A_kd + 1),       gap_k = q_k,Beginner - q_k,Expert,
+    gap_k = (q_k,Beginner - q_k,Expert) * n_k / (n_k + m),
 
-are the reactive gap of task k: about 1 for an agent that switches after a Beginner reading and never
-after an Expert's, 0 for one whose choice ignores the reading (and for a task without data yet).
+about 1 for an agent that switches after a Beginner reading and never after an Expert's, 0 for one whose
+choice ignores the reading. The factor shrinks the gap of a task with few episodes of either kind towards 0,
+"not reacting yet", by ``m`` pseudo-episodes (``prior_episodes``): a task whose choice is not measured
+keeps a full score, as unseen levels do in prioritised level replay. (A prior on each share instead, e.g.
+``(S + 1/2) / (A + 1)``, gives a task whose Beginner episodes are all guided, a long switch under backward
+guides at L = 24, a Beginner share of 1/2 and so a large gap; on 16 tasks it took the weight off exactly the
+tasks that always go through: docs/reactivity_log.md, "Tasks drawn by their gap".)
 
 **The weights** (:func:`priority_weights`), with ``s_k = max(1 - clip(gap_k, 0, 1), eps)``:
 
@@ -74,16 +80,21 @@ class TaskPriority:
         num_envs: B, the batch's envs (each env's guided flag runs across batches).
         temperature, uniform: T and rho of :func:`priority_weights`.
         window: the decay's effective window in updates (``delta = 1 - 1 / window``; 1: this batch only).
+        prior_episodes: m, the pseudo-episodes that shrink a sparsely measured task's gap towards 0.
     """
 
-    def __init__(self, n_tasks: int, num_envs: int, temperature: float, uniform: float = 0.2, window: int = 50):
+    def __init__(self, n_tasks: int, num_envs: int, temperature: float, uniform: float = 0.2, window: int = 50,
+                 prior_episodes: float = 5.0):
         if n_tasks < 2:
             raise ValueError(f"a task priority needs at least 2 tasks to weigh, got {n_tasks}")
         if window < 1:
             raise ValueError(f"window (updates) must be >= 1, got {window}")
+        if not prior_episodes >= 0:
+            raise ValueError(f"prior_episodes (m) must be >= 0, got {prior_episodes}")
         priority_weights(torch.zeros(n_tasks), temperature, uniform)  # checks T and rho
         self.n_tasks, self.num_envs = int(n_tasks), int(num_envs)
         self.temperature, self.uniform, self.window = float(temperature), float(uniform), int(window)
+        self.prior_episodes = float(prior_episodes)
         #: [task, kind (0 Expert, 1 Beginner), (ab episodes A, switched S)], decayed
         self.counts = torch.zeros(self.n_tasks, 2, 2, dtype=torch.float64)
         self._guided_after_ab = torch.zeros(self.num_envs, dtype=torch.bool)  # per env, this episode so far
@@ -123,9 +134,12 @@ class TaskPriority:
 
     @property
     def gap(self) -> torch.Tensor:
-        """``gap_k`` [n] (float64): the Beginner switch share minus the Expert's, with the prior."""
-        q = (self.counts[..., 1] + 0.5) / (self.counts[..., 0] + 1.0)
-        return q[:, 1] - q[:, 0]
+        """``gap_k`` [n] (float64): the Beginner switch share minus the Expert's, shrunk by ``n / (n + m)``."""
+        a, s = self.counts[..., 0], self.counts[..., 1]
+        q = torch.where(a > 0, s / a.clamp(min=1e-12), torch.zeros_like(a))
+        n = a.min(dim=1).values
+        shrink = n / (n + self.prior_episodes) if self.prior_episodes > 0 else (n > 0).double()
+        return (q[:, 1] - q[:, 0]) * shrink
 
     @property
     def weights(self) -> torch.Tensor:

@@ -436,7 +436,7 @@ def _task_priority(cfg: TrainConfig, state: dict | None) -> TaskPriority | None:
         return None
     n = len(task_sampler_of(cfg.env).tasks)
     priority = TaskPriority(n, cfg.env.num_envs, c.task_priority_temperature, c.task_priority_uniform,
-                            c.task_priority_window)
+                            c.task_priority_window, c.task_priority_prior_episodes)
     if state is not None and "task_priority" in state:
         priority.load_state_dict(state["task_priority"])
     return priority
