@@ -27,8 +27,8 @@ choice ignores the reading. The factor shrinks the gap of a task with few episod
 "not reacting yet", by ``m`` pseudo-episodes (``prior_episodes``): a task whose choice is not measured
 keeps a full score, as unseen levels do in prioritised level replay. (A prior on each share instead, e.g.
 ``(S + 1/2) / (A + 1)``, gives a task whose Beginner episodes are all guided, a long switch under backward
-guides at L = 24, a Beginner share of 1/2 and so a large gap; on 16 tasks it took the weight off exactly the
-tasks that always go through: docs/reactivity_log.md, "Tasks drawn by their gap".)
+guides at L = 24, a Beginner share of 1/2 and so a large gap; on 16 tasks it gave the lowest weight of all to
+a task that always goes through: docs/reactivity_log.md, "Tasks drawn by their gap".)
 
 **The weights** (:func:`priority_weights`), with ``s_k = max(1 - clip(gap_k, 0, 1), eps)``:
 
