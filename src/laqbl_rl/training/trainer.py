@@ -39,7 +39,7 @@ from .checkpoint import (
     set_rng_state,
     widen_head_inputs,
 )
-from .config import TrainConfig, check_device, task_sampler_of, to_dict
+from .config import TrainConfig, check_device, to_dict
 from .guided import GUIDED, GuidedSwitch, leave_schedule
 from .run_dir import open_run
 from .task_priority import TaskPriority
@@ -269,10 +269,10 @@ def train(cfg: TrainConfig) -> dict:
     frames, updates, state, run_dir, ckpt_path, logger, warm, state_from = open_run(cfg)
     torch.manual_seed(cfg.seed)
     gate = _bonus_gate(cfg, state)  # None: r~'s schedule runs on the frame count
-    priority = _task_priority(cfg, state)  # None: tasks drawn uniformly
     # a resumed run starts fresh episodes from a seed of its own (the map stays: cfg.training_map_seed)
     env = make_env_for(cfg, cfg.env.num_envs, cfg.seed + 1_000_003 * updates, map_seed=cfg.training_map_seed,
                        frames_done=frames if gate is None else gate.clock)
+    priority = _task_priority(cfg, state, env)  # None: tasks drawn uniformly
     models = build_models(cfg, env)  # the collector's policy, on the CPU; checkpoints are written from it
     if warm is not None:  # a checkpoint without model.privileged_critic or model.belief_confidence may start a
         # run with it: its heads gain zero weights on the new features (widen_head_inputs)
@@ -428,13 +428,14 @@ def _bonus_gate(cfg: TrainConfig, state: dict | None) -> BonusGate | None:
     return gate
 
 
-def _task_priority(cfg: TrainConfig, state: dict | None) -> TaskPriority | None:
-    """The run's task priority (``collector.task_priority_temperature``), with a resumed run's counts; None
-    without one. A run branched from one without a priority starts from empty counts."""
+def _task_priority(cfg: TrainConfig, state: dict | None, env) -> TaskPriority | None:
+    """The run's task priority (``collector.task_priority_temperature``) over the tasks of ``env``'s sampler,
+    with a resumed run's counts; None without one. A run branched from one without a priority starts from empty
+    counts."""
     c = cfg.collector
     if c.task_priority_temperature is None:
         return None
-    n = len(task_sampler_of(cfg.env).tasks)
+    n = len(belief_transform_of(env, needed_by="the task priority").task_sampler.tasks)
     priority = TaskPriority(n, cfg.env.num_envs, c.task_priority_temperature, c.task_priority_uniform,
                             c.task_priority_window, c.task_priority_prior_episodes)
     if state is not None and "task_priority" in state:
