@@ -85,6 +85,10 @@ optim:
   max_grad_norm: 0.5
   query_lr: null  # the query policy's own lr (null: lr; 0 holds it fixed; beyond the paper)
   uncertain_head_lr: null  # lr of model.uncertain_head's second heads (null: the actor's lr; beyond the paper)
+  lr_schedule: constant  # constant (the paper's) | linear | cosine: every lr times g(frames) (beyond the paper)
+  lr_anneal_start: 0  # frames before the lr starts to fall
+  lr_anneal_frames: null  # frames over which it falls (required for linear / cosine)
+  lr_final_factor: 0.1  # g from lr_anneal_start + lr_anneal_frames on: README "A learning rate that falls"
 
 model:
   belief_confidence: false  # append max_psi b(psi) to the policies' features (beyond the paper)

@@ -160,6 +160,14 @@ class OptimConfig:
     #: actor's own. Adam scales every parameter's step to ~lr, so a head that only the rare uncertain decisions
     #: train moves as far per update as the shared one; this sets its step apart
     uncertain_head_lr: float | None = None
+    #: how every group's lr changes with the frames done (beyond the paper, whose lr is constant):
+    #: ``constant`` | ``linear`` | ``cosine`` (training.lr_schedule, README "A learning rate that falls")
+    lr_schedule: str = "constant"
+    lr_anneal_start: int = 0  #: frames before the lr starts to fall (a branch from a plateau: its frames)
+    #: frames over which it falls to lr_final_factor * its own lr (required > 0 for linear / cosine; a setting of
+    #: its own, not collector.total_frames, which a staged run raises stage by stage)
+    lr_anneal_frames: int | None = None
+    lr_final_factor: float = 0.1  #: the factor on every group's lr from lr_anneal_start + lr_anneal_frames on
 
 
 @dataclass
@@ -412,6 +420,7 @@ class TrainConfig:
             if value is not None and value < 0:
                 raise ConfigError(f"optim.{name} must be >= 0 (the optimizer's step size; 0 holds the actor fixed), "
                                   f"got {value}")
+        self._check_lr_schedule()
         from ..methods import method_spec
 
         if (self.loss.query_normalize_advantage is not None or self.loss.query_entropy_coeff is not None) and \
@@ -424,6 +433,24 @@ class TrainConfig:
         if self.logger.backend not in ("csv", "tensorboard", "none"):
             raise ConfigError(f"logger.backend={self.logger.backend!r}: choose csv, tensorboard or none")
         return self
+
+    def _check_lr_schedule(self) -> None:
+        """``optim.lr_schedule`` and its settings (training.lr_schedule)."""
+        from .lr_schedule import LR_SCHEDULES
+
+        o = self.optim
+        if o.lr_schedule not in LR_SCHEDULES:
+            raise ConfigError(f"optim.lr_schedule={o.lr_schedule!r}: choose one of {LR_SCHEDULES}")
+        if o.lr_schedule == "constant":
+            return
+        if o.lr_anneal_frames is None or o.lr_anneal_frames <= 0:
+            raise ConfigError(f"optim.lr_schedule={o.lr_schedule} needs optim.lr_anneal_frames > 0 (the frames over "
+                              f"which the lr falls), got {o.lr_anneal_frames}; e.g. optim.lr_anneal_frames=1000000")
+        if o.lr_anneal_start < 0:
+            raise ConfigError(f"optim.lr_anneal_start must be >= 0 frames, got {o.lr_anneal_start}")
+        if not 0.0 <= o.lr_final_factor <= 1.0:
+            raise ConfigError(f"optim.lr_final_factor must be in [0, 1] (the lr's final share of its own value), got "
+                              f"{o.lr_final_factor}")
 
     def _check_task_priority(self) -> None:
         """``collector.task_priority_*`` (training.task_priority): values in range, the trainer's own env, a

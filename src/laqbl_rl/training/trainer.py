@@ -41,11 +41,12 @@ from .checkpoint import (
 )
 from .config import TrainConfig, check_device, to_dict
 from .guided import GUIDED, GuidedSwitch, leave_schedule
+from .lr_schedule import lr_factor, set_lr_factor
 from .run_dir import open_run
 from .task_priority import TaskPriority
 
-__all__ = ["AgentModels", "build_models", "copy_weights_", "decision_weights", "learner_models", "make_env_for",
-           "ppo_step", "set_bonus_clock", "train", "update_actor"]
+__all__ = ["AgentModels", "apply_lr_schedule", "build_models", "copy_weights_", "decision_weights", "learner_models",
+           "make_env_for", "ppo_step", "run_lr_factor", "set_bonus_clock", "train", "update_actor"]
 
 
 def make_collector(cfg: TrainConfig, env, policy, total_frames: int, seed: int, frames_done: int = 0):
@@ -85,6 +86,7 @@ class _Learner:
     value: nn.Module
     loss: ClipPPOLoss
     optim: torch.optim.Optimizer
+    base_lrs: tuple[float, ...] = ()  #: each parameter group's lr from the config, which optim.lr_schedule scales
 
 
 class AdvantageRequired:
@@ -138,7 +140,8 @@ def _make_learners(cfg: TrainConfig, models: AgentModels) -> list[_Learner]:
             optim = torch.optim.SGD(groups, lr=lr, momentum=cfg.optim.momentum)
         else:
             optim = torch.optim.Adam(groups, lr=lr, eps=cfg.optim.eps, fused=True)
-        out.append(_Learner(key, phase, policy.module[0], value_operator(policy), loss, optim))
+        out.append(_Learner(key, phase, policy.module[0], value_operator(policy), loss, optim,
+                            tuple(g["lr"] for g in optim.param_groups)))
     return out
 
 
@@ -331,6 +334,7 @@ def train(cfg: TrainConfig) -> dict:
             batch = batch.reshape(cfg.env.num_envs, -1) if batch.ndim == 1 else batch
             episodes = EpisodeMetrics(batch.shape[0])
             episodes.update_batch(batch)
+            apply_lr_schedule(learners, cfg, frames)  # g(frames done before this update)
             losses = ppo_step(batch.to(device), learners, cfg)
             if trained is not models:  # the update ran on cfg.device: the collector's copy gets its weights
                 copy_weights_(models, trained)
@@ -365,6 +369,21 @@ def train(cfg: TrainConfig) -> dict:
         if bar is not None:
             bar.close()
     return metrics_out
+
+
+def run_lr_factor(cfg: TrainConfig, frames: int) -> float:
+    """``optim.lr_schedule``'s factor on every lr after ``frames`` frames (training.lr_schedule)."""
+    o = cfg.optim
+    if o.lr_schedule == "constant":
+        return 1.0
+    return lr_factor(frames, o.lr_schedule, o.lr_anneal_start, o.lr_anneal_frames, o.lr_final_factor)
+
+
+def apply_lr_schedule(learners: list[_Learner], cfg: TrainConfig, frames: int) -> None:
+    """Set every learner's parameter groups to their config lr times :func:`run_lr_factor` at ``frames``."""
+    factor = run_lr_factor(cfg, frames)
+    for ln in learners:
+        set_lr_factor(ln.optim, ln.base_lrs, factor)
 
 
 def stop_guides_if_due(behaviour: GuidedSwitch, cfg: TrainConfig, frames: int) -> None:
@@ -496,6 +515,8 @@ def _log(logger, frames: int, episodes: dict, losses: dict, fps: float, batch, c
     for key, terms in losses.items():
         for k, v in terms.items():
             out[f"{key}/{k}"] = v
+    if cfg is not None and cfg.optim.lr_schedule != "constant":  # the factor this update ran with
+        out["train/lr_factor"] = run_lr_factor(cfg, frames - batch.numel())
     if logger is not None and (frames // batch.numel()) % cfg.logger.log_interval == 0:
         for k, v in out.items():
             if k != "frames":
