@@ -86,7 +86,7 @@ class _Learner:
     value: nn.Module
     loss: ClipPPOLoss
     optim: torch.optim.Optimizer
-    base_lrs: tuple[float, ...] = ()  #: each parameter group's lr from the config, which optim.lr_schedule scales
+    base_lrs: tuple[float, ...]  #: each parameter group's lr from the config, which optim.lr_schedule scales
 
 
 class AdvantageRequired:
