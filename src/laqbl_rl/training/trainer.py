@@ -373,9 +373,7 @@ def train(cfg: TrainConfig) -> dict:
 
 def run_lr_factor(cfg: TrainConfig, frames: int) -> float:
     """``optim.lr_schedule``'s factor on every lr after ``frames`` frames (training.lr_schedule)."""
-    o = cfg.optim
-    if o.lr_schedule == "constant":
-        return 1.0
+    o = cfg.optim  # lr_factor is 1 for constant (whose lr_anneal_frames may be null) before it reads the rest
     return lr_factor(frames, o.lr_schedule, o.lr_anneal_start, o.lr_anneal_frames, o.lr_final_factor)
 
 
