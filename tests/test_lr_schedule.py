@@ -30,6 +30,13 @@ def test_linear_by_hand():
     assert lr_factor(500, "linear", 0, 1000, 0.0) == pytest.approx(0.5)  # PPO's Atari schedule: to 0
 
 
+def test_a_fall_over_one_frame_is_a_step_cut():
+    # README's step cut: lr_anneal_frames=1 keeps lr until the start frame, then lr_final_factor from one frame on.
+    assert lr_factor(4_001_792, "linear", 4_001_792, 1, 0.1) == 1.0
+    assert lr_factor(4_001_793, "linear", 4_001_792, 1, 0.1) == pytest.approx(0.1)
+    assert lr_factor(4_003_840, "linear", 4_001_792, 1, 0.1) == pytest.approx(0.1)
+
+
 def test_cosine_by_hand():
     assert lr_factor(0, "cosine", 0, 1000, 0.2) == pytest.approx(1.0)
     assert lr_factor(500, "cosine", 0, 1000, 0.2) == pytest.approx(0.2 + 0.8 * 0.5)  # cos(pi/2) = 0

@@ -22,10 +22,10 @@ linear      ``1 - (1 - r) u``
 cosine      ``r + (1 - r) (1 + cos(pi u)) / 2``
 ==========  ===================================================
 
-So ``g`` is 1 until ``f0``, reaches ``r`` at ``f0 + F`` and stays there. The schedule is a function of the
-frame count alone, so a resumed or branched run continues it where the frames are (a run extended past
-``f0 + F`` stays at ``r``), and ``F`` is its own setting rather than ``collector.total_frames``, which a staged
-run raises stage by stage.
+So ``g`` is 1 until ``f0``, reaches ``r`` at ``f0 + F`` and stays there (``F = 1``: a step cut to ``r``). The
+schedule is a function of the frame count alone, so a resumed or branched run continues it where the frames are (a
+run extended past ``f0 + F`` stays at ``r``), and ``F`` is its own setting rather than ``collector.total_frames``,
+which a staged run raises stage by stage.
 """
 
 from __future__ import annotations
