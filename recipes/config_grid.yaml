@@ -74,6 +74,7 @@ loss:
   kl_target: 0.01
   kl_beta: 1.0
   uncertainty_weight: 0.0  # weight decisions by 1 + c H(belief) (beyond the paper; 0: unweighted)
+  guide_imitation_coeff: 0.0  # imitate guided moves with a positive advantage (beyond the paper; needs the guides)
 
 optim:
   name: adam  # adam (the paper's) | sgd (beyond the paper; with momentum)

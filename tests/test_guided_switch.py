@@ -3,7 +3,7 @@ Beginner reading in that share of the episodes, and the action actor's PPO leave
 
 import pytest
 import torch
-from tensordict import TensorDict
+from _guided_batch import ZeroCriticLearner, guided_phase_batch
 
 from laqbl_rl import keys
 from laqbl_rl.envs import make_grid_env
@@ -58,25 +58,10 @@ def test_the_action_actor_leaves_the_guided_moves_out(monkeypatch):
         return z, z, torch.ones_like(own)
 
     monkeypatch.setattr(tm, "decision_point_gae", capture)
-    b, t = 2, 6
-    phase = torch.tensor([[0, 1] * 3] * b)
-    guided = torch.zeros(b, t, dtype=torch.bool)
-    guided[0, 2] = guided[1, 4] = True
-    batch = TensorDict({keys.PHASE: phase, GUIDED: guided, "next": TensorDict(
-        {keys.REWARD: torch.zeros(b, t, 1), keys.DONE: torch.zeros(b, t, 1, dtype=torch.bool),
-         keys.PHASE: 1 - phase}, [b, t])}, [b, t])
-
-    class _Ln:
-        key, trunk = "action", type("T", (), {"in_keys": [keys.PHASE]})()
-
-        def value(self, td):
-            return td.set(f"{self.key}_value", torch.zeros(td.shape[0], 1))
-
+    batch, phase, guided = guided_phase_batch()
     cfg = from_dict({})
     for phase_of in (MOVE_PHASE, 1):
-        ln = _Ln()
-        ln.phase, ln.key = phase_of, "action" if phase_of == MOVE_PHASE else "query"
-        tm._advantages(batch, ln, cfg)
+        tm._advantages(batch, ZeroCriticLearner("action" if phase_of == MOVE_PHASE else "query", phase_of), cfg)
     assert torch.equal(seen["own"][0], (phase == MOVE_PHASE) & ~guided)
     assert torch.equal(seen["own"][1], phase == 1)
 

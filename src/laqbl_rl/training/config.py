@@ -134,6 +134,9 @@ class LossConfig:
     #: single formula, ln 2 = 0.69 for 0.5/0.5), normalised to mean 1 per minibatch; beyond the paper
     #: (docs/reactivity_log.md, "Where PPO's steps go": the decisions under an uncertain belief are few). 0: unweighted
     uncertainty_weight: float = 0.0
+    #: c of the imitation term on the guides' moves, weighted by their positive advantage (beyond the paper:
+    #: training.guide_imitation, README "Imitating the guides where they do better"); needs the guides. 0: off
+    guide_imitation_coeff: float = 0.0
 
 
 POLICY_LOSSES = ("clip", "kl")
@@ -408,6 +411,14 @@ class TrainConfig:
         if self.loss.uncertainty_weight < 0:
             raise ConfigError(f"loss.uncertainty_weight must be >= 0 (0: unweighted), got "
                               f"{self.loss.uncertainty_weight}")
+        if self.loss.guide_imitation_coeff < 0:
+            raise ConfigError(f"loss.guide_imitation_coeff must be >= 0 (0: off), got "
+                              f"{self.loss.guide_imitation_coeff}")
+        if self.loss.guide_imitation_coeff > 0 and not (self.collector.guided_switch_prob > 0
+                                                        or self.collector.guided_approach_prob > 0):
+            raise ConfigError("loss.guide_imitation_coeff > 0 imitates the guides' moves, and this run has none: set "
+                              "collector.guided_switch_prob > 0 (or collector.guided_approach_prob > 0), or "
+                              "loss.guide_imitation_coeff=0")
         if self.optim.name not in OPTIMIZERS:
             raise ConfigError(f"optim.name={self.optim.name!r}: choose one of {OPTIMIZERS}")
         if not 0.0 <= self.optim.momentum < 1.0 or (self.optim.momentum and self.optim.name != "sgd"):

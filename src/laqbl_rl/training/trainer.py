@@ -40,6 +40,7 @@ from .checkpoint import (
     widen_head_inputs,
 )
 from .config import TrainConfig, check_device, to_dict
+from .guide_imitation import guide_imitation_loss
 from .guided import GUIDED, GuidedSwitch, leave_schedule
 from .lr_schedule import lr_factor, set_lr_factor
 from .run_dir import open_run
@@ -87,6 +88,7 @@ class _Learner:
     loss: ClipPPOLoss
     optim: torch.optim.Optimizer
     base_lrs: tuple[float, ...]  #: each parameter group's lr from the config, which optim.lr_schedule scales
+    head: nn.Module  #: the actor head (a ProbabilisticActor on the trunk's features): its distribution
 
 
 class AdvantageRequired:
@@ -141,7 +143,7 @@ def _make_learners(cfg: TrainConfig, models: AgentModels) -> list[_Learner]:
         else:
             optim = torch.optim.Adam(groups, lr=lr, eps=cfg.optim.eps, fused=True)
         out.append(_Learner(key, phase, policy.module[0], value_operator(policy), loss, optim,
-                            tuple(g["lr"] for g in optim.param_groups)))
+                            tuple(g["lr"] for g in optim.param_groups), policy.get_policy_head()))
     return out
 
 
@@ -164,31 +166,59 @@ def _advantages(batch, ln: _Learner, cfg: TrainConfig) -> torch.Tensor:
     ``<key>_value`` is 0 elsewhere), and on the trunk's input keys only. The moves of a guided switch
     (``guided``, :mod:`~laqbl_rl.training.guided`) are not the action actor's own: env transitions to it."""
     b, t = batch.shape
-    dev = batch.device
-    last = batch[:, -1].get("next")
-    if ln.phase is None:
-        own, next_own = torch.ones(b, t, dtype=torch.bool, device=dev), torch.ones(b, dtype=torch.bool, device=dev)
-    else:
-        own, next_own = batch.get(keys.PHASE) == ln.phase, last.get(keys.PHASE) == ln.phase
+    own, next_own = _own_steps(batch, ln)
     if ln.phase == MOVE_PHASE and GUIDED in batch.keys():
         own = own & ~batch.get(GUIDED).reshape(b, t)
+    value, adv, target, valid = _decision_gae(batch, ln, cfg, own, next_own)
+    batch.set(f"{ln.key}_value", value.unsqueeze(-1))
+    batch.set(f"{ln.key}_advantage", adv.unsqueeze(-1))
+    batch.set(f"{ln.key}_value_target", target.unsqueeze(-1))
+    return own & valid
+
+
+@torch.no_grad()
+def _guide_advantages(batch, ln: _Learner, cfg: TrainConfig) -> torch.Tensor:
+    """For ``loss.guide_imitation_coeff`` (:mod:`~laqbl_rl.training.guide_imitation`): decision-point GAE of the
+    action actor with the guided moves counted as its decisions; writes ``<key>_guide_advantage`` into ``batch``
+    [B,T] and returns the mask of the guided moves whose advantage is complete. Nothing else is written: the
+    PPO term's entries are :func:`_advantages`'."""
+    b, t = batch.shape
+    own, next_own = _own_steps(batch, ln)
+    guided = batch.get(GUIDED).reshape(b, t)
+    _, adv, _, valid = _decision_gae(batch, ln, cfg, own, next_own)
+    batch.set(f"{ln.key}_guide_advantage", adv.unsqueeze(-1))
+    return own & guided & valid
+
+
+def _own_steps(batch, ln: _Learner) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(own [B,T], next_own [B])``: the steps of this actor's phase (every step for a single actor), and
+    whether the batch's last next-state is one."""
+    b, t = batch.shape
+    dev = batch.device
+    if ln.phase is None:
+        return torch.ones(b, t, dtype=torch.bool, device=dev), torch.ones(b, dtype=torch.bool, device=dev)
+    return batch.get(keys.PHASE) == ln.phase, batch[:, -1].get("next").get(keys.PHASE) == ln.phase
+
+
+def _decision_gae(batch, ln: _Learner, cfg: TrainConfig, own: torch.Tensor, next_own: torch.Tensor):
+    """``(value, advantage, value_target, valid)`` [B,T] of :func:`decision_point_gae` with ``own`` as the
+    actor's decisions; the critic runs on those steps (and the last next-state where ``next_own``) only."""
+    b, t = batch.shape
+    dev = batch.device
     value_key = f"{ln.key}_value"
     rows = own.reshape(-1).nonzero().squeeze(-1)
     value = torch.zeros(b * t, device=dev)
     if rows.numel():
         value[rows] = ln.value(batch.select(*ln.trunk.in_keys).reshape(-1)[rows]).get(value_key).reshape(-1)
     value = value.reshape(b, t)
-    last = last.select(*ln.trunk.in_keys)
+    last = batch[:, -1].get("next").select(*ln.trunk.in_keys)
     next_value = torch.zeros(b, device=dev)
     if next_own.any():
         next_value[next_own] = ln.value(last[next_own]).get(value_key).reshape(-1)
     adv, target, valid = decision_point_gae(
         batch.get(("next", keys.REWARD)).reshape(b, t), batch.get(("next", keys.DONE)).reshape(b, t), own, value,
         next_value, next_own, cfg.loss.gamma, cfg.loss.lmbda, cfg.loss.discount)
-    batch.set(value_key, value.unsqueeze(-1))
-    batch.set(f"{ln.key}_advantage", adv.unsqueeze(-1))
-    batch.set(f"{ln.key}_value_target", target.unsqueeze(-1))
-    return own & valid
+    return value, adv, target, valid
 
 
 def _minibatch_keys(ln: _Learner) -> list:
@@ -216,7 +246,15 @@ def ppo_step(batch, learners: list[_Learner], cfg: TrainConfig) -> dict[str, dic
         adv = data.get(f"{ln.key}_advantage")  # its scale against the entropy bonus: README, "Training"
         stats = {"advantage_std": float(adv.std()) if adv.numel() > 1 else 0.0,
                  "advantage_abs_mean": float(adv.abs().mean()) if adv.numel() else 0.0}
-        out[ln.key] = {**update_actor(ln, data, cfg), **stats}
+        guide = None  # loss.guide_imitation_coeff: the guided moves, with their advantages (guide_imitation.py)
+        if cfg.loss.guide_imitation_coeff > 0 and ln.phase == MOVE_PHASE and GUIDED in batch.keys():
+            gmask = _guide_advantages(batch, ln, cfg)
+            guide = batch.select(*ln.trunk.in_keys, ln.key, f"{ln.key}_guide_advantage")[gmask]
+            gadv = guide.get(f"{ln.key}_guide_advantage")
+            stats.update(guide_moves=float(gadv.numel()),
+                         guide_positive_share=float((gadv > 0).float().mean()) if gadv.numel() else 0.0)
+        scale = stats["advantage_std"] if cfg.loss.normalize_advantage and stats["advantage_std"] > 0 else 1.0
+        out[ln.key] = {**update_actor(ln, data, cfg, guide, scale), **stats}
     return out
 
 
@@ -237,18 +275,31 @@ def _weighted_mean(term: torch.Tensor, weights: torch.Tensor | None) -> torch.Te
     return (term.reshape(-1) * weights).mean()
 
 
-def update_actor(ln: _Learner, data, cfg: TrainConfig) -> dict[str, float]:
+def update_actor(ln: _Learner, data, cfg: TrainConfig, guide=None, scale: float = 1.0) -> dict[str, float]:
     """PPO on one actor's decisions ``data`` [N] (with ``<key>_advantage`` / ``_value`` / ``_value_target``):
     ``loss.epochs`` passes of shuffled minibatches: trunk -> PPO loss on the heads -> backward -> clip ->
-    Adam step. Returns the mean of the loss terms and of the gradient norm."""
-    sums, count = dict.fromkeys(_TERMS + ("grad_norm",), 0.0), 0
+    Adam step. Returns the mean of the loss terms and of the gradient norm.
+
+    ``guide`` [G] (``loss.guide_imitation_coeff``): guided moves with ``<key>_guide_advantage``; each epoch
+    shuffles them into as many slices as there are minibatches, and each minibatch's loss gains
+    ``guide_imitation_coeff * guide_imitation_loss`` on its slice (advantages divided by ``scale``)."""
+    sums, count = dict.fromkeys(_TERMS + ("grad_norm",) + (() if guide is None else ("loss_guide_imitation",)), 0.0), 0
     for _ in range(cfg.loss.epochs):
-        for idx in torch.randperm(data.shape[0], device=data.device).split(cfg.loss.minibatch_size):
+        order = torch.randperm(data.shape[0], device=data.device).split(cfg.loss.minibatch_size)
+        slices = (None,) * len(order) if guide is None else \
+            torch.randperm(guide.shape[0], device=guide.device).tensor_split(len(order))
+        for idx, gidx in zip(order, slices, strict=True):
             mb = ln.trunk(data[idx])  # <key>_features, once for both heads
             terms = ln.loss(mb)
             weights = decision_weights(mb, cfg.loss.uncertainty_weight)
             # ClipPPOLoss leaves out a term whose coefficient is 0 (loss.critic_coeff=0: the critic stays fixed)
             loss = sum(_weighted_mean(terms[k], weights) for k in _LOSS_TERMS if k in terms.keys())
+            if gidx is not None and gidx.numel():
+                gmb = ln.trunk(guide[gidx])
+                imit = guide_imitation_loss(ln.head.get_dist(gmb).log_prob(gmb.get(ln.key)),
+                                            gmb.get(f"{ln.key}_guide_advantage"), scale)
+                loss = loss + cfg.loss.guide_imitation_coeff * imit
+                sums["loss_guide_imitation"] += float(imit.detach())
             ln.optim.zero_grad()
             loss.backward()
             grad = torch.nn.utils.clip_grad_norm_([p for g in ln.optim.param_groups for p in g["params"]],
