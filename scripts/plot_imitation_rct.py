@@ -1,5 +1,11 @@
-"""Plot of the log entry "Imitating the guides" (docs/reactivity_log.md): evaluation RCT against frames of the
-r16lrscratch controls and the r16lrimit runs branched from them at 3M, seeds 3-5, from the committed eval files.
+"""Plots of the log entries "Imitating the guides" and "From sixteen tasks to sixty-four, imitating"
+(docs/reactivity_log.md): evaluation RCT against frames, from the committed eval files.
+
+- r16lrimit_rct.png: 16 tasks, the r16lrscratch controls and the r16lrimit runs branched from them at 3M, seeds 3-5.
+- r64from16imit_rct.png: 64 tasks, the r64from16imit runs (branched from r16lrimit at 6M, seeds 3 and 5) against
+  the frames trained on the 64 tasks, beside the earlier 64-task runs without the imitation term: warm-started
+  from rung-2 agents (docs/results/curriculum_r2_r64/, seeds 3 and 5) and from scratch (r64scratch, seed 3).
+
 Run from the repository root: .venv/bin/python scripts/plot_imitation_rct.py"""
 
 import json
@@ -10,25 +16,57 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 D = "docs/results/curriculum_r64_scratch"
-fig, ax = plt.subplots(figsize=(6, 4))
-colors = {3: "tab:blue", 4: "tab:orange", 5: "tab:green"}
-for s in (3, 4, 5):
-    for tag, ls, ks in (("r16lrscratch", "--", (1000, 2000, 3000, 4000, 5000)), ("r16lrimit", "-", (4000, 5000, 6000))):
-        xs, ys = [], []
-        if tag == "r16lrimit":
-            d = json.load(open(f"{D}/r16lrscratch_ladder2_ours_seed{s}_3000k.eval.json"))
-            xs.append(3.0)
-            ys.append(100 * d["reactivity_accuracy"])
-        for k in ks:
-            d = json.load(open(f"{D}/{tag}_ladder2_ours_seed{s}_{k}k.eval.json"))
-            xs.append(k / 1000)
-            ys.append(100 * d["reactivity_accuracy"])
-        ax.plot(xs, ys, ls, marker="o", color=colors[s],
-                label=f"seed {s}, " + ("imitation c = 1 (from 3M)" if tag == "r16lrimit" else "control"))
-ax.axhline(90, color="grey", lw=0.8)
-ax.set_xlabel("training frames (M)")
-ax.set_ylabel("RCT % (1000 eval episodes, test seed 10000)")
-ax.set_title("16 tasks: guide imitation branched at 3M vs the run itself")
-ax.legend(fontsize=7)
-fig.tight_layout()
-fig.savefig(f"{D}/r16lrimit_rct.png", dpi=120)
+COLORS = {3: "tab:blue", 4: "tab:orange", 5: "tab:green"}
+
+
+def rct(path: str) -> float:
+    with open(path) as f:
+        return 100 * json.load(f)["reactivity_accuracy"]
+
+
+def curve(paths, frames_m, ax, style, seed, label):
+    ax.plot(frames_m, [rct(p) for p in paths], style, marker="o", color=COLORS[seed], label=label)
+
+
+def finish(ax, fig, title, out):
+    ax.axhline(90, color="grey", lw=0.8)
+    ax.set_ylabel("RCT % (1000 eval episodes, test seed 10000)")
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+
+
+def sixteen_tasks():
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for s in (3, 4, 5):
+        ks = (1000, 2000, 3000, 4000, 5000)
+        curve([f"{D}/r16lrscratch_ladder2_ours_seed{s}_{k}k.eval.json" for k in ks], [k / 1000 for k in ks],
+              ax, "--", s, f"seed {s}, control")
+        ks = (4000, 5000, 6000)
+        curve([f"{D}/r16lrscratch_ladder2_ours_seed{s}_3000k.eval.json"]
+              + [f"{D}/r16lrimit_ladder2_ours_seed{s}_{k}k.eval.json" for k in ks],
+              [3.0] + [k / 1000 for k in ks], ax, "-", s, f"seed {s}, imitation c = 1 (from 3M)")
+    ax.set_xlabel("training frames (M)")
+    finish(ax, fig, "16 tasks: guide imitation branched at 3M vs the run itself", f"{D}/r16lrimit_rct.png")
+
+
+def sixty_four_tasks(stages_k):
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for s in (3, 5):
+        ks = (6004, *stages_k)
+        curve([f"{D}/r64from16imit_ladder2_ours_seed{s}_{k}k.eval.json" for k in ks], [k / 1000 - 6 for k in ks],
+              ax, "-", s, f"seed {s}, from its 16-task imitation agent (6M), c = 1")
+        ks = (4, 1000, 2000, 3000, 4000)
+        curve([f"docs/results/curriculum_r2_r64/ladder2_ours_seed{s}_{k}k.eval.json" for k in ks],
+              [k / 1000 for k in ks], ax, ":", s, f"seed {s}, from an 8-task agent, no imitation (r64warm)")
+    ks = (1000, 2000, 3000, 4000)
+    curve([f"{D}/r64scratch_ladder2_ours_seed3_{k}k.eval.json" for k in ks], [k / 1000 for k in ks],
+          ax, "--", 3, "seed 3, from scratch, no imitation (r64scratch)")
+    ax.set_xlabel("frames trained on the 64 tasks (M)")
+    finish(ax, fig, "64 tasks: a 16-task imitation agent continued with imitation", f"{D}/r64from16imit_rct.png")
+
+
+if __name__ == "__main__":
+    sixteen_tasks()
+    sixty_four_tasks((7000, 8000, 9000, 10000, 11000))
