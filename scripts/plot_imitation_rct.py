@@ -69,4 +69,4 @@ def sixty_four_tasks(stages_k):
 
 if __name__ == "__main__":
     sixteen_tasks()
-    sixty_four_tasks((7000, 8000, 9000, 10000, 11000))
+    sixty_four_tasks((7000, 8000, 9000, 10000, 11000, 12000))
