@@ -5,6 +5,9 @@
 - r64from16imit_rct.png: 64 tasks, the r64from16imit runs (branched from r16lrimit at 6M, seeds 3 and 5) against
   the frames trained on the 64 tasks, beside the earlier 64-task runs without the imitation term: warm-started
   from rung-2 agents (docs/results/curriculum_r2_r64/, seeds 3 and 5) and from scratch (r64scratch, seed 3).
+- r3from64imit_rct.png: beyond 64 tasks, the r3from64imit runs (the whole space) and the r256from64imit runs
+  (256 tasks), both branched from r64from16imit at 12M (seeds 3 and 5), against the frames since the branch
+  point, RCT and the gap (Beginner switched minus Expert switched).
 
 Run from the repository root: .venv/bin/python scripts/plot_imitation_rct.py"""
 
@@ -67,6 +70,40 @@ def sixty_four_tasks(stages_k):
     finish(ax, fig, "64 tasks: a 16-task imitation agent continued with imitation", f"{D}/r64from16imit_rct.png")
 
 
+def _gap(path: str) -> float:
+    with open(path) as f:
+        d = json.load(f)
+    return d["beginner/switched_after_ab"] - d["expert/switched_after_ab"]
+
+
+def beyond_sixty_four(space_k, subset_k):
+    """RCT and gap against the frames since the 12M branch point: the whole-space runs on the whole space, the
+    256-task runs on their 256 tasks, on their first 64 (the tasks they came from) and on the whole space."""
+    fig, (ax, gap_ax) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for s in (3, 5):
+        lines = [([f"{D}/r3from64imit_ladder3_ours_seed{s}_{k}k.eval.json" for k in (12004, *space_k)],
+                  (12004, *space_k), "-", f"seed {s}, whole-space run, on the whole space"),
+                 ([f"{D}/r256from64imit_ladder2_ours_seed{s}_{k}k.eval.json" for k in (12004, *subset_k)],
+                  (12004, *subset_k), "--", f"seed {s}, 256-task run, on its 256 tasks"),
+                 ([f"{D}/r64from16imit_ladder2_ours_seed{s}_12000k.eval.json"]
+                  + [f"{D}/r256from64imit_ladder2_ours_seed{s}_{k}k_on64.eval.json" for k in subset_k],
+                  (12000, *subset_k), ":", f"seed {s}, 256-task run, on the first 64 of them"),
+                 ([f"{D}/r64from16imit_ladder2_ours_seed{s}_12000k_onspace.eval.json"]
+                  + [f"{D}/r256from64imit_ladder2_ours_seed{s}_{k}k_onspace.eval.json" for k in subset_k],
+                  (12000, *subset_k), "-.", f"seed {s}, 256-task run, on the whole space")]
+        for paths, ks, style, label in lines:
+            frames_m = [k / 1000 - 12 for k in ks]
+            curve(paths, frames_m, ax, style, s, label)
+            gap_ax.plot(frames_m, [_gap(p) for p in paths], style, marker="o", color=COLORS[s], label=label)
+    for a in (ax, gap_ax):
+        a.set_xlabel("frames since the 12M branch point (M)")
+    gap_ax.set_ylabel("gap: Beginner switched - Expert switched")
+    gap_ax.set_ylim(-0.05, 1.0)
+    gap_ax.set_title("the gap")
+    finish(ax, fig, "beyond 64 tasks: the whole space and 256 tasks", f"{D}/r3from64imit_rct.png")
+
+
 if __name__ == "__main__":
     sixteen_tasks()
     sixty_four_tasks((7000, 8000, 9000, 10000, 11000, 12000))
+    beyond_sixty_four((13000, 14000, 15000), (13000, 14000, 15000))
