@@ -22,13 +22,19 @@ D = "docs/results/curriculum_r64_scratch"
 COLORS = {3: "tab:blue", 4: "tab:orange", 5: "tab:green"}
 
 
-def rct(path: str) -> float:
+def load(path: str) -> dict:
     with open(path) as f:
-        return 100 * json.load(f)["reactivity_accuracy"]
+        return json.load(f)
 
 
-def curve(paths, frames_m, ax, style, seed, label):
-    ax.plot(frames_m, [rct(p) for p in paths], style, marker="o", color=COLORS[seed], label=label)
+def curve(paths, frames_m, ax, style, seed, label, gap_ax=None):
+    """RCT % of each eval file on ``ax``; with ``gap_ax``, also the gap (Beginner switched - Expert switched)."""
+    evals = [load(p) for p in paths]
+    ax.plot(frames_m, [100 * d["reactivity_accuracy"] for d in evals], style, marker="o", color=COLORS[seed],
+            label=label)
+    if gap_ax is not None:
+        gap_ax.plot(frames_m, [d["beginner/switched_after_ab"] - d["expert/switched_after_ab"] for d in evals],
+                    style, marker="o", color=COLORS[seed], label=label)
 
 
 def finish(ax, fig, title, out):
@@ -70,12 +76,6 @@ def sixty_four_tasks(stages_k):
     finish(ax, fig, "64 tasks: a 16-task imitation agent continued with imitation", f"{D}/r64from16imit_rct.png")
 
 
-def _gap(path: str) -> float:
-    with open(path) as f:
-        d = json.load(f)
-    return d["beginner/switched_after_ab"] - d["expert/switched_after_ab"]
-
-
 def beyond_sixty_four(space_k, subset_k):
     """RCT and gap against the frames since the 12M branch point: the whole-space runs on the whole space, the
     256-task runs on their 256 tasks, on their first 64 (the tasks they came from) and on the whole space."""
@@ -92,9 +92,7 @@ def beyond_sixty_four(space_k, subset_k):
                   + [f"{D}/r256from64imit_ladder2_ours_seed{s}_{k}k_onspace.eval.json" for k in subset_k],
                   (12000, *subset_k), "-.", f"seed {s}, 256-task run, on the whole space")]
         for paths, ks, style, label in lines:
-            frames_m = [k / 1000 - 12 for k in ks]
-            curve(paths, frames_m, ax, style, s, label)
-            gap_ax.plot(frames_m, [_gap(p) for p in paths], style, marker="o", color=COLORS[s], label=label)
+            curve(paths, [k / 1000 - 12 for k in ks], ax, style, s, label, gap_ax)
     for a in (ax, gap_ax):
         a.set_xlabel("frames since the 12M branch point (M)")
     gap_ax.set_ylabel("gap: Beginner switched - Expert switched")
